@@ -1,0 +1,304 @@
+//! glTF 2.0 / GLB heads: every mesh with morph targets in the default scene is merged into one
+//! [`MorphRig`] in world space, with targets united by name (`mesh.extras.targetNames`).
+
+use std::path::Path;
+
+use base64::Engine as _;
+use glam::{Mat3, Mat4, Vec3};
+
+use super::ImportError;
+use crate::mesh::{Material, Mesh, Submesh};
+use crate::morph::{MorphRig, MorphTarget};
+
+/// Loads a `.gltf` or `.glb` file as a morph rig.
+///
+/// All mesh instances of the default scene (or the first scene) that have morph targets are merged,
+/// transformed to world space; if none has targets, all mesh instances are. Targets with the same
+/// name on different meshes (an avatar's head, teeth and eyes) become one target. External buffers
+/// are read relative to the file; `data:` URIs are decoded. Textures are not read.
+pub fn load_gltf_rig(path: impl AsRef<Path>) -> Result<MorphRig, ImportError> {
+    let path = path.as_ref();
+    let bytes = std::fs::read(path).map_err(|source| ImportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse_gltf_rig(&bytes, path)
+}
+
+/// Parses glTF/GLB bytes as a morph rig; `path` names the file in errors and anchors relative URIs.
+pub fn parse_gltf_rig(bytes: &[u8], path: &Path) -> Result<MorphRig, ImportError> {
+    let document = gltf::Gltf::from_slice(bytes).map_err(|source| ImportError::Gltf {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let buffers = load_buffers(&document, path)?;
+    let instances = mesh_instances(&document);
+    if instances.is_empty() {
+        return Err(ImportError::invalid(path, "the file contains no mesh"));
+    }
+    let with_targets: Vec<_> = instances
+        .iter()
+        .filter(|(mesh, _)| mesh.primitives().any(|p| p.morph_targets().len() > 0))
+        .cloned()
+        .collect();
+    let chosen = if with_targets.is_empty() {
+        instances
+    } else {
+        with_targets
+    };
+
+    let mut builder = RigBuilder::default();
+    for (mesh, world) in &chosen {
+        let names = target_names(mesh);
+        for primitive in mesh.primitives() {
+            builder.add_primitive(&primitive, *world, &names, &buffers, path)?;
+        }
+    }
+    builder.finish(path)
+}
+
+/// The bytes of every buffer of the document.
+fn load_buffers(document: &gltf::Gltf, path: &Path) -> Result<Vec<Vec<u8>>, ImportError> {
+    document
+        .buffers()
+        .map(|buffer| {
+            let data = match buffer.source() {
+                gltf::buffer::Source::Bin => document.blob.clone().ok_or_else(|| {
+                    ImportError::invalid(path, "buffer refers to a missing GLB BIN chunk")
+                })?,
+                gltf::buffer::Source::Uri(uri) => read_uri(uri, path)?,
+            };
+            if data.len() < buffer.length() {
+                return Err(ImportError::invalid(
+                    path,
+                    format!(
+                        "buffer {} holds {} bytes, declares {}",
+                        buffer.index(),
+                        data.len(),
+                        buffer.length()
+                    ),
+                ));
+            }
+            Ok(data)
+        })
+        .collect()
+}
+
+fn read_uri(uri: &str, path: &Path) -> Result<Vec<u8>, ImportError> {
+    if let Some(rest) = uri.strip_prefix("data:") {
+        let encoded = rest
+            .split_once(";base64,")
+            .map(|(_, data)| data)
+            .ok_or_else(|| ImportError::invalid(path, "a data URI is not base64-encoded"))?;
+        return base64::engine::general_purpose::STANDARD
+            .decode(encoded)
+            .map_err(|e| ImportError::invalid(path, format!("bad base64 buffer: {e}")));
+    }
+    let file = path.parent().unwrap_or(Path::new(".")).join(uri);
+    std::fs::read(&file).map_err(|source| ImportError::Io { path: file, source })
+}
+
+/// Every (mesh, world transform) reachable from the default scene (or the first scene, or, with no
+/// scene, from every root node).
+fn mesh_instances(document: &gltf::Gltf) -> Vec<(gltf::Mesh<'_>, Mat4)> {
+    let roots: Vec<gltf::Node<'_>> = match document
+        .default_scene()
+        .or_else(|| document.scenes().next())
+    {
+        Some(scene) => scene.nodes().collect(),
+        None => {
+            let children: std::collections::HashSet<usize> = document
+                .nodes()
+                .flat_map(|n| n.children().map(|c| c.index()).collect::<Vec<_>>())
+                .collect();
+            document
+                .nodes()
+                .filter(|n| !children.contains(&n.index()))
+                .collect()
+        }
+    };
+    let mut out = Vec::new();
+    let mut stack: Vec<(gltf::Node<'_>, Mat4, usize)> = roots
+        .into_iter()
+        .rev()
+        .map(|n| (n, Mat4::IDENTITY, 0))
+        .collect();
+    while let Some((node, parent, depth)) = stack.pop() {
+        // glTF node graphs are trees; the depth bound guards against malformed cyclic files.
+        if depth > 256 {
+            continue;
+        }
+        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+        if let Some(mesh) = node.mesh() {
+            out.push((mesh, world));
+        }
+        for child in node.children().collect::<Vec<_>>().into_iter().rev() {
+            stack.push((child, world, depth + 1));
+        }
+    }
+    out
+}
+
+/// `mesh.extras.targetNames`, if present and well-formed.
+fn target_names(mesh: &gltf::Mesh<'_>) -> Vec<String> {
+    #[derive(serde::Deserialize)]
+    struct Extras {
+        #[serde(rename = "targetNames")]
+        target_names: Vec<String>,
+    }
+    mesh.extras()
+        .as_ref()
+        .and_then(|raw| serde_json::from_str::<Extras>(raw.get()).ok())
+        .map(|e| e.target_names)
+        .unwrap_or_default()
+}
+
+/// Accumulates primitives into one mesh and name-united targets.
+#[derive(Default)]
+struct RigBuilder {
+    mesh: Mesh,
+    /// Dense deltas per target name, over the vertices added so far.
+    targets: Vec<(String, Vec<[f32; 3]>)>,
+    material_of_index: Vec<(Option<usize>, usize)>,
+    any_uvs_missing: bool,
+    uvs: Vec<[f32; 2]>,
+}
+
+impl RigBuilder {
+    fn add_primitive(
+        &mut self,
+        primitive: &gltf::Primitive<'_>,
+        world: Mat4,
+        names: &[String],
+        buffers: &[Vec<u8>],
+        path: &Path,
+    ) -> Result<(), ImportError> {
+        if primitive.mode() != gltf::mesh::Mode::Triangles {
+            return Ok(());
+        }
+        let reader = primitive.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
+        let positions: Vec<[f32; 3]> = reader
+            .read_positions()
+            .ok_or_else(|| ImportError::invalid(path, "a primitive has no POSITION attribute"))?
+            .collect();
+        let count = positions.len();
+        let base = self.mesh.positions.len();
+        let normal_matrix = Mat3::from_mat4(world).inverse().transpose();
+        let linear = Mat3::from_mat4(world);
+        self.mesh.positions.extend(
+            positions
+                .iter()
+                .map(|p| world.transform_point3(Vec3::from(*p)).to_array()),
+        );
+        let normals: Option<Vec<[f32; 3]>> = reader.read_normals().map(Iterator::collect);
+        match normals {
+            Some(n) if n.len() == count => self.mesh.normals.extend(n.iter().map(|v| {
+                (normal_matrix * Vec3::from(*v))
+                    .try_normalize()
+                    .unwrap_or(Vec3::Z)
+                    .to_array()
+            })),
+            _ => self
+                .mesh
+                .normals
+                .extend(std::iter::repeat_n([0.0; 3], count)),
+        }
+        match reader
+            .read_tex_coords(0)
+            .map(|t| t.into_f32().collect::<Vec<_>>())
+        {
+            Some(uv) if uv.len() == count => self.uvs.extend(uv),
+            _ => {
+                self.any_uvs_missing = true;
+                self.uvs.extend(std::iter::repeat_n([0.0; 2], count));
+            }
+        }
+        let indices: Vec<u32> = match reader.read_indices() {
+            Some(i) => i.into_u32().map(|v| v + base as u32).collect(),
+            None => (base as u32..(base + count) as u32).collect(),
+        };
+        if indices.len() % 3 != 0 {
+            return Err(ImportError::invalid(
+                path,
+                "a triangle primitive has a partial triangle",
+            ));
+        }
+        if let Some(bad) = indices.iter().find(|&&i| i as usize >= base + count) {
+            return Err(ImportError::invalid(
+                path,
+                format!(
+                    "a primitive refers to vertex {} of {count}",
+                    *bad as usize - base
+                ),
+            ));
+        }
+        let material = self.material_for(primitive);
+        self.mesh.submeshes.push(Submesh { material, indices });
+
+        for target in &mut self.targets {
+            target.1.extend(std::iter::repeat_n([0.0; 3], count));
+        }
+        for (t, (deltas, _, _)) in reader.read_morph_targets().enumerate() {
+            let name = names
+                .get(t)
+                .cloned()
+                .unwrap_or_else(|| format!("target_{t}"));
+            let slot = match self.targets.iter().position(|(n, _)| *n == name) {
+                Some(slot) => slot,
+                None => {
+                    self.targets.push((name, vec![[0.0; 3]; base + count]));
+                    self.targets.len() - 1
+                }
+            };
+            if let Some(deltas) = deltas {
+                for (i, d) in deltas.take(count).enumerate() {
+                    self.targets[slot].1[base + i] = (linear * Vec3::from(d)).to_array();
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn material_for(&mut self, primitive: &gltf::Primitive<'_>) -> usize {
+        let material = primitive.material();
+        let key = material.index();
+        if let Some((_, slot)) = self.material_of_index.iter().find(|(k, _)| *k == key) {
+            return *slot;
+        }
+        let pbr = material.pbr_metallic_roughness();
+        let name = material
+            .name()
+            .map(str::to_string)
+            .unwrap_or_else(|| format!("material_{}", self.mesh.materials.len()));
+        self.mesh.materials.push(Material {
+            name,
+            base_color: pbr.base_color_factor(),
+            metallic: pbr.metallic_factor(),
+            roughness: pbr.roughness_factor(),
+        });
+        let slot = self.mesh.materials.len() - 1;
+        self.material_of_index.push((key, slot));
+        slot
+    }
+
+    fn finish(mut self, path: &Path) -> Result<MorphRig, ImportError> {
+        if self.mesh.positions.is_empty() {
+            return Err(ImportError::invalid(path, "the meshes have no triangles"));
+        }
+        if !self.any_uvs_missing {
+            self.mesh.uvs = Some(self.uvs);
+        }
+        let computed = self.mesh.normals_at(&self.mesh.positions);
+        for (n, c) in self.mesh.normals.iter_mut().zip(computed) {
+            if *n == [0.0; 3] {
+                *n = c;
+            }
+        }
+        let targets = self
+            .targets
+            .into_iter()
+            .map(|(name, dense)| MorphTarget::from_dense(name, &dense, 0.0))
+            .collect();
+        MorphRig::new(self.mesh, targets).map_err(|e| ImportError::invalid(path, e.0))
+    }
+}

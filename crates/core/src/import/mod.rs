@@ -1,0 +1,57 @@
+//! Reading heads from files: glTF/GLB rigs with morph targets, OBJ templates.
+
+mod gltf;
+mod obj;
+
+use std::path::{Path, PathBuf};
+
+use thiserror::Error;
+
+pub use self::gltf::{load_gltf_rig, parse_gltf_rig};
+pub use self::obj::load_obj_mesh;
+
+/// A head file could not be read. Every variant names the file.
+#[derive(Debug, Error)]
+pub enum ImportError {
+    /// The file (or a buffer it refers to) could not be read.
+    #[error("{}: cannot read: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The glTF parser rejected the file.
+    #[error("{}: not a valid glTF/GLB file: {source}", path.display())]
+    Gltf {
+        /// The file.
+        path: PathBuf,
+        /// The parser's error.
+        source: ::gltf::Error,
+    },
+    /// The OBJ parser rejected the file.
+    #[error("{}: not a valid OBJ file: {source}", path.display())]
+    Obj {
+        /// The file.
+        path: PathBuf,
+        /// The parser's error.
+        source: tobj::LoadError,
+    },
+    /// The file parsed but its content cannot be used (no mesh, bad buffers, bad geometry…).
+    #[error("{}: {detail}", path.display())]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
+}
+
+impl ImportError {
+    pub(crate) fn invalid(path: &Path, detail: impl Into<String>) -> Self {
+        Self::Invalid {
+            path: path.to_path_buf(),
+            detail: detail.into(),
+        }
+    }
+}

@@ -1,0 +1,105 @@
+//! OBJ templates (a FLAME/VOCASET template, say): positions and triangles in file order.
+
+use std::path::Path;
+
+use super::ImportError;
+use crate::mesh::{Material, Mesh, Submesh};
+
+/// Loads an OBJ file as a mesh whose vertices keep the file's `v` order, so per-vertex offsets (a
+/// model's output) line up with them. Polygons are triangulated by `tobj`; UVs and materials are not
+/// read; normals are computed. All objects and groups are merged into one submesh. Vertices with
+/// bit-identical coordinates are treated as one by the faces that use them.
+pub fn load_obj_mesh(path: impl AsRef<Path>) -> Result<Mesh, ImportError> {
+    let path = path.as_ref();
+    let options = tobj::LoadOptions {
+        triangulate: true,
+        single_index: false,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let (models, _) = tobj::load_obj(path, &options).map_err(|source| match source {
+        tobj::LoadError::OpenFileFailed => ImportError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::new(std::io::ErrorKind::NotFound, "cannot open the file"),
+        },
+        source => ImportError::Obj {
+            path: path.to_path_buf(),
+            source,
+        },
+    })?;
+    let text = std::fs::read_to_string(path).map_err(|source| ImportError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let positions = file_order_positions(&text, path)?;
+    // tobj renumbers each object's vertices by first use; map them back to the file's numbering
+    // through their (bit-identical) coordinates, so offsets indexed in file order line up.
+    let mut original_index = std::collections::HashMap::new();
+    for (i, p) in positions.iter().enumerate().rev() {
+        original_index.insert(p.map(f32::to_bits), i as u32);
+    }
+    let mut indices = Vec::new();
+    for model in &models {
+        let local: Vec<u32> = model
+            .mesh
+            .positions
+            .chunks_exact(3)
+            .map(|p| {
+                original_index
+                    .get(&[p[0].to_bits(), p[1].to_bits(), p[2].to_bits()])
+                    .copied()
+                    .ok_or_else(|| {
+                        ImportError::invalid(path, "a face vertex is not among the `v` lines")
+                    })
+            })
+            .collect::<Result<_, _>>()?;
+        for &i in &model.mesh.indices {
+            let v = local
+                .get(i as usize)
+                .ok_or_else(|| ImportError::invalid(path, "a face refers to a missing vertex"))?;
+            indices.push(*v);
+        }
+    }
+    if indices.is_empty() {
+        return Err(ImportError::invalid(
+            path,
+            "the file has vertices but no faces",
+        ));
+    }
+    let mut mesh = Mesh {
+        positions,
+        normals: Vec::new(),
+        uvs: None,
+        submeshes: vec![Submesh {
+            material: 0,
+            indices,
+        }],
+        materials: vec![Material::new("skin", [0.8, 0.62, 0.52, 1.0], 0.6)],
+    };
+    mesh.recompute_normals();
+    mesh.validate()
+        .map_err(|e| ImportError::invalid(path, e.0))?;
+    Ok(mesh)
+}
+
+/// The `v x y z` lines of an OBJ file, in file order.
+fn file_order_positions(text: &str, path: &Path) -> Result<Vec<[f32; 3]>, ImportError> {
+    let mut positions = Vec::new();
+    for (line_no, line) in text.lines().enumerate() {
+        let mut fields = line.split_whitespace();
+        if fields.next() != Some("v") {
+            continue;
+        }
+        let mut p = [0.0f32; 3];
+        for c in &mut p {
+            *c = fields.next().and_then(|f| f.parse().ok()).ok_or_else(|| {
+                ImportError::invalid(path, format!("line {}: bad vertex", line_no + 1))
+            })?;
+        }
+        positions.push(p);
+    }
+    if positions.is_empty() {
+        return Err(ImportError::invalid(path, "the file contains no vertices"));
+    }
+    Ok(positions)
+}

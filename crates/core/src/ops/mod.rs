@@ -1,0 +1,20 @@
+//! The numeric kernels the models run on, each with PyTorch semantics (and a parity test against
+//! PyTorch fixtures in `crates/core/tests/parity.rs`).
+//!
+//! Sequence kernels follow PyTorch's layouts for batch 1: time-major `[T, C]` for linear layers,
+//! normalisation over features and attention; channel-major `[C, T]` for convolutions and the
+//! normalisations that pool over time (group norm, instance norm).
+
+pub mod activation;
+pub mod attention;
+pub mod conv;
+pub mod interpolate;
+pub mod matmul;
+pub mod norm;
+
+pub use activation::{Activation, gelu_erf, gelu_tanh, softmax_last_dim};
+pub use attention::scaled_dot_product_attention;
+pub use conv::{Conv1d, PaddingMode, conv1d};
+pub use interpolate::linear_interpolate_time;
+pub use matmul::{linear, matmul, matmul_transposed};
+pub use norm::{group_norm, instance_norm_time, layer_norm};

@@ -1,0 +1,262 @@
+//! Model weights from `.safetensors` files: memory-mapped, read as `f32` (from f32, f16, bf16 or f64),
+//! looked up by name with the shape the model expects.
+//!
+//! Every failure is a [`WeightsError`] that names the file and, where it applies, the tensor. A
+//! truncated or malformed file is detected from its header before any tensor is read, so it never
+//! causes a panic or an allocation sized by untrusted data.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use memmap2::Mmap;
+use safetensors::tensor::{Dtype, Metadata, SafeTensors};
+use thiserror::Error;
+
+use crate::tensor::Tensor;
+
+/// A weights file could not be read, or lacks a tensor of the expected name and shape.
+#[derive(Debug, Error)]
+pub enum WeightsError {
+    /// The file could not be opened or mapped.
+    #[error("{}: cannot read weights: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not a valid safetensors file (truncated, bad header, overlapping data, …).
+    #[error("{}: not a valid safetensors file: {reason}", path.display())]
+    Malformed {
+        /// The file.
+        path: PathBuf,
+        /// What the parser found wrong.
+        reason: String,
+    },
+    /// No tensor of this name exists in the file.
+    #[error("{}: missing tensor `{name}`", path.display())]
+    Missing {
+        /// The file.
+        path: PathBuf,
+        /// The tensor name looked up.
+        name: String,
+    },
+    /// The tensor exists with another shape.
+    #[error("{}: tensor `{name}` has shape {found:?}, expected {expected:?}", path.display())]
+    Shape {
+        /// The file.
+        path: PathBuf,
+        /// The tensor name.
+        name: String,
+        /// The shape the model expects.
+        expected: Vec<usize>,
+        /// The shape stored in the file.
+        found: Vec<usize>,
+    },
+    /// The tensor's element type cannot be read as floating point.
+    #[error("{}: tensor `{name}` has dtype {dtype}, expected F32, F16, BF16 or F64", path.display())]
+    Dtype {
+        /// The file.
+        path: PathBuf,
+        /// The tensor name.
+        name: String,
+        /// The stored element type.
+        dtype: String,
+    },
+}
+
+/// A memory-mapped safetensors file.
+pub struct Weights {
+    path: PathBuf,
+    mmap: Mmap,
+    data_start: usize,
+    metadata: Metadata,
+}
+
+impl std::fmt::Debug for Weights {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Weights")
+            .field("path", &self.path)
+            .field("tensors", &self.metadata.tensors().len())
+            .finish()
+    }
+}
+
+impl Weights {
+    /// Opens and validates a safetensors file.
+    ///
+    /// The file is memory-mapped: it must not be modified while the `Weights` live.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, WeightsError> {
+        let path = path.as_ref().to_path_buf();
+        let io = |source| WeightsError::Io {
+            path: path.clone(),
+            source,
+        };
+        let file = File::open(&path).map_err(io)?;
+        // SAFETY: the mapping is read-only; the documented contract is that the file is not
+        // modified while mapped. Every read below is bounds-checked against the mapping.
+        let mmap = unsafe { Mmap::map(&file) }.map_err(io)?;
+        let (header_len, metadata) =
+            SafeTensors::read_metadata(&mmap).map_err(|e| WeightsError::Malformed {
+                path: path.clone(),
+                reason: e.to_string(),
+            })?;
+        Ok(Self {
+            path,
+            mmap,
+            data_start: 8 + header_len,
+            metadata,
+        })
+    }
+
+    /// The file these weights come from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Whether a tensor of this name exists.
+    pub fn contains(&self, name: &str) -> bool {
+        self.metadata.info(name).is_some()
+    }
+
+    /// The names of all tensors, sorted.
+    pub fn names(&self) -> Vec<String> {
+        let mut names: Vec<String> = self.metadata.tensors().into_keys().collect();
+        names.sort();
+        names
+    }
+
+    /// The free-form string metadata of the file's header, if any.
+    pub fn metadata(&self) -> Option<&HashMap<String, String>> {
+        self.metadata.metadata().as_ref()
+    }
+
+    /// The stored shape of a tensor.
+    pub fn shape_of(&self, name: &str) -> Result<Vec<usize>, WeightsError> {
+        self.metadata
+            .info(name)
+            .map(|info| info.shape.clone())
+            .ok_or_else(|| self.missing(name))
+    }
+
+    /// The tensor `name` as `f32`, which must have exactly the shape `expected`.
+    pub fn get(&self, name: &str, expected: &[usize]) -> Result<Tensor, WeightsError> {
+        let found = self.shape_of(name)?;
+        if found != expected {
+            return Err(WeightsError::Shape {
+                path: self.path.clone(),
+                name: name.to_string(),
+                expected: expected.to_vec(),
+                found,
+            });
+        }
+        self.get_any_shape(name)
+    }
+
+    /// The tensor `name` as `f32`, whatever its shape.
+    pub fn get_any_shape(&self, name: &str) -> Result<Tensor, WeightsError> {
+        let info = self.metadata.info(name).ok_or_else(|| self.missing(name))?;
+        let (start, end) = info.data_offsets;
+        // `read_metadata` has checked that every tensor's offsets lie within the file and match its
+        // shape and dtype, so this slice is in bounds.
+        let bytes = &self.mmap[self.data_start + start..self.data_start + end];
+        let data = match info.dtype {
+            Dtype::F32 => bytes
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect(),
+            Dtype::F16 => bytes
+                .chunks_exact(2)
+                .map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32())
+                .collect(),
+            Dtype::BF16 => bytes
+                .chunks_exact(2)
+                .map(|b| half::bf16::from_le_bytes([b[0], b[1]]).to_f32())
+                .collect(),
+            Dtype::F64 => bytes
+                .chunks_exact(8)
+                .map(|b| {
+                    let mut a = [0u8; 8];
+                    a.copy_from_slice(b);
+                    f64::from_le_bytes(a) as f32
+                })
+                .collect(),
+            other => {
+                return Err(WeightsError::Dtype {
+                    path: self.path.clone(),
+                    name: name.to_string(),
+                    dtype: format!("{other:?}"),
+                });
+            }
+        };
+        Tensor::from_vec(info.shape.clone(), data).map_err(|e| WeightsError::Malformed {
+            path: self.path.clone(),
+            reason: e.to_string(),
+        })
+    }
+
+    /// A view that prefixes every name with `prefix.` (a module path such as `encoder.layers.0`).
+    pub fn prefix(&self, prefix: &str) -> WeightsPrefix<'_> {
+        WeightsPrefix {
+            weights: self,
+            prefix: prefix.to_string(),
+        }
+    }
+
+    fn missing(&self, name: &str) -> WeightsError {
+        WeightsError::Missing {
+            path: self.path.clone(),
+            name: name.to_string(),
+        }
+    }
+}
+
+/// Weights seen from inside a module: names are relative to a dotted prefix.
+#[derive(Clone, Debug)]
+pub struct WeightsPrefix<'a> {
+    weights: &'a Weights,
+    prefix: String,
+}
+
+impl<'a> WeightsPrefix<'a> {
+    /// The view one module further down: `pp("layers").pp("0")` looks up `…layers.0.<name>`.
+    pub fn pp(&self, child: impl std::fmt::Display) -> WeightsPrefix<'a> {
+        WeightsPrefix {
+            weights: self.weights,
+            prefix: self.full_name(&child.to_string()),
+        }
+    }
+
+    /// The full tensor name of `name` under this prefix.
+    pub fn full_name(&self, name: &str) -> String {
+        if self.prefix.is_empty() {
+            name.to_string()
+        } else {
+            format!("{}.{name}", self.prefix)
+        }
+    }
+
+    /// Whether `name` exists under this prefix.
+    pub fn contains(&self, name: &str) -> bool {
+        self.weights.contains(&self.full_name(name))
+    }
+
+    /// The tensor `name` under this prefix, which must have the shape `expected`.
+    pub fn get(&self, name: &str, expected: &[usize]) -> Result<Tensor, WeightsError> {
+        self.weights.get(&self.full_name(name), expected)
+    }
+
+    /// The tensor `name` under this prefix if it exists (with the shape `expected`), else `None`.
+    pub fn get_optional(
+        &self,
+        name: &str,
+        expected: &[usize],
+    ) -> Result<Option<Tensor>, WeightsError> {
+        if self.contains(name) {
+            self.get(name, expected).map(Some)
+        } else {
+            Ok(None)
+        }
+    }
+}
