@@ -81,7 +81,7 @@ impl Document {
         bytes: &[u8],
         target: Option<json::buffer::Target>,
     ) -> json::Index<json::buffer::View> {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let offset = self.bin.len();
@@ -130,7 +130,7 @@ impl Document {
         with_bounds: bool,
     ) -> json::Index<json::Accessor> {
         let view = self.view(
-            bytemuck_f32(values.as_flattened()),
+            f32_bytes(values.as_flattened()),
             Some(json::buffer::Target::ArrayBuffer),
         );
         let bounds = with_bounds.then(|| vec3_bounds(values.iter()));
@@ -145,12 +145,21 @@ impl Document {
     }
 
     /// A VEC3 accessor of `count` zeros overridden by `entries` (sorted local index, value).
+    ///
+    /// With no entries it still carries one explicit zero: the `gltf` crate (and so Bevy) rejects an
+    /// accessor that has neither a buffer view nor sparse values, although the spec allows it.
     fn sparse_vec3_accessor(
         &mut self,
         count: usize,
         entries: &[(u32, [f32; 3])],
         with_bounds: bool,
     ) -> json::Index<json::Accessor> {
+        const ZERO_ENTRY: [(u32, [f32; 3]); 1] = [(0, [0.0; 3])];
+        let entries = if entries.is_empty() {
+            &ZERO_ENTRY[..]
+        } else {
+            entries
+        };
         let bounds = with_bounds.then(|| {
             let zero = [0.0f32; 3];
             let has_zeros = entries.len() < count;
@@ -161,11 +170,11 @@ impl Document {
                     .chain(has_zeros.then_some(&zero)),
             )
         });
-        let sparse = (!entries.is_empty()).then(|| {
+        let sparse = {
             let indices: Vec<u32> = entries.iter().map(|(i, _)| *i).collect();
             let values: Vec<f32> = entries.iter().flat_map(|(_, v)| *v).collect();
-            let index_view = self.view(bytemuck_u32(&indices), None);
-            let value_view = self.view(bytemuck_f32(&values), None);
+            let index_view = self.view(u32_bytes(&indices), None);
+            let value_view = self.view(f32_bytes(&values), None);
             json::accessor::sparse::Sparse {
                 count: USize64(entries.len() as u64),
                 indices: json::accessor::sparse::Indices {
@@ -186,14 +195,14 @@ impl Document {
                 extensions: None,
                 extras: None,
             }
-        });
+        };
         self.accessor(
             None,
             count,
             json::accessor::ComponentType::F32,
             json::accessor::Type::Vec3,
             bounds,
-            sparse,
+            Some(sparse),
         )
     }
 
@@ -283,10 +292,7 @@ impl Document {
         attributes.insert(Valid(json::mesh::Semantic::Normals), normal);
         if let Some(uvs) = &mesh.uvs {
             let local: Vec<f32> = used.iter().flat_map(|&v| uvs[v as usize]).collect();
-            let view = self.view(
-                bytemuck_f32(&local),
-                Some(json::buffer::Target::ArrayBuffer),
-            );
+            let view = self.view(f32_bytes(&local), Some(json::buffer::Target::ArrayBuffer));
             let uv = self.accessor(
                 Some(view),
                 used.len(),
@@ -297,9 +303,22 @@ impl Document {
             );
             attributes.insert(Valid(json::mesh::Semantic::TexCoords(0)), uv);
         }
+        if let Some(colors) = &mesh.colors {
+            let local: Vec<f32> = used.iter().flat_map(|&v| colors[v as usize]).collect();
+            let view = self.view(f32_bytes(&local), Some(json::buffer::Target::ArrayBuffer));
+            let color = self.accessor(
+                Some(view),
+                used.len(),
+                json::accessor::ComponentType::F32,
+                json::accessor::Type::Vec4,
+                None,
+                None,
+            );
+            attributes.insert(Valid(json::mesh::Semantic::Colors(0)), color);
+        }
         let local_indices: Vec<u32> = indices.iter().filter_map(|&v| local_of(v)).collect();
         let index_view = self.view(
-            bytemuck_u32(&local_indices),
+            u32_bytes(&local_indices),
             Some(json::buffer::Target::ElementArrayBuffer),
         );
         let index_accessor = self.accessor(
@@ -360,7 +379,7 @@ impl Document {
         let (frames, _) = motion.remap(&rig.target_names());
         let times: Vec<f32> = (0..frames.len()).map(|t| t as f32 / motion.fps).collect();
         let weights: Vec<f32> = frames.into_iter().flatten().collect();
-        let time_view = self.view(bytemuck_f32(&times), None);
+        let time_view = self.view(f32_bytes(&times), None);
         let first = times[0];
         let last = times[times.len() - 1];
         let input = self.accessor(
@@ -371,7 +390,7 @@ impl Document {
             Some((json!([first]), json!([last]))),
             None,
         );
-        let weight_view = self.view(bytemuck_f32(&weights), None);
+        let weight_view = self.view(f32_bytes(&weights), None);
         let output = self.accessor(
             Some(weight_view),
             weights.len(),
@@ -407,7 +426,7 @@ impl Document {
     }
 
     fn into_glb(mut self) -> Result<Vec<u8>, ExportError> {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         self.root.asset = json::Asset {
@@ -483,10 +502,10 @@ fn vec3_bounds<'a>(values: impl Iterator<Item = &'a [f32; 3]>) -> (Value, Value)
     (json!(min), json!(max))
 }
 
-fn bytemuck_f32(values: &[f32]) -> &[u8] {
+fn f32_bytes(values: &[f32]) -> &[u8] {
     bytemuck::cast_slice(values)
 }
 
-fn bytemuck_u32(values: &[u32]) -> &[u8] {
+fn u32_bytes(values: &[u32]) -> &[u8] {
     bytemuck::cast_slice(values)
 }

@@ -50,6 +50,8 @@ pub struct Mesh {
     pub normals: Vec<[f32; 3]>,
     /// Texture coordinates, one per position, if the mesh has them.
     pub uvs: Option<Vec<[f32; 2]>>,
+    /// Linear RGBA vertex colours multiplying the material colour (lip tint, iris), if any.
+    pub colors: Option<Vec<[f32; 4]>>,
     /// The triangles, grouped by material.
     pub submeshes: Vec<Submesh>,
     /// The materials the submeshes refer to.
@@ -82,6 +84,14 @@ impl Mesh {
             && uvs.len() != n
         {
             return Err(MeshError(format!("{} UVs for {n} positions", uvs.len())));
+        }
+        if let Some(colors) = &self.colors
+            && colors.len() != n
+        {
+            return Err(MeshError(format!(
+                "{} colours for {n} positions",
+                colors.len()
+            )));
         }
         for (i, s) in self.submeshes.iter().enumerate() {
             if s.indices.len() % 3 != 0 {
@@ -151,6 +161,7 @@ mod tests {
             positions: vec![[0., 0., 0.], [1., 0., 0.], [1., 1., 0.], [0., 1., 0.]],
             normals: vec![],
             uvs: None,
+            colors: None,
             submeshes: vec![Submesh {
                 material: 0,
                 indices: vec![0, 1, 2, 0, 2, 3],

@@ -171,6 +171,7 @@ mod tests {
             positions: vec![[0., 0., 0.], [1., 0., 0.], [0., 1., 0.]],
             normals: vec![],
             uvs: None,
+            colors: None,
             submeshes: vec![Submesh {
                 material: 0,
                 indices: vec![0, 1, 2],

@@ -162,6 +162,8 @@ struct RigBuilder {
     material_of_index: Vec<(Option<usize>, usize)>,
     any_uvs_missing: bool,
     uvs: Vec<[f32; 2]>,
+    any_colors: bool,
+    colors: Vec<[f32; 4]>,
 }
 
 impl RigBuilder {
@@ -213,11 +215,21 @@ impl RigBuilder {
                 self.uvs.extend(std::iter::repeat_n([0.0; 2], count));
             }
         }
+        match reader
+            .read_colors(0)
+            .map(|c| c.into_rgba_f32().collect::<Vec<_>>())
+        {
+            Some(colors) if colors.len() == count => {
+                self.any_colors = true;
+                self.colors.extend(colors);
+            }
+            _ => self.colors.extend(std::iter::repeat_n([1.0; 4], count)),
+        }
         let indices: Vec<u32> = match reader.read_indices() {
             Some(i) => i.into_u32().map(|v| v + base as u32).collect(),
             None => (base as u32..(base + count) as u32).collect(),
         };
-        if indices.len() % 3 != 0 {
+        if !indices.len().is_multiple_of(3) {
             return Err(ImportError::invalid(
                 path,
                 "a triangle primitive has a partial triangle",
@@ -287,6 +299,9 @@ impl RigBuilder {
         }
         if !self.any_uvs_missing {
             self.mesh.uvs = Some(self.uvs);
+        }
+        if self.any_colors {
+            self.mesh.colors = Some(self.colors);
         }
         let computed = self.mesh.normals_at(&self.mesh.positions);
         for (n, c) in self.mesh.normals.iter_mut().zip(computed) {

@@ -70,6 +70,7 @@ pub fn load_obj_mesh(path: impl AsRef<Path>) -> Result<Mesh, ImportError> {
         positions,
         normals: Vec::new(),
         uvs: None,
+        colors: None,
         submeshes: vec![Submesh {
             material: 0,
             indices,

@@ -1,7 +1,7 @@
 //! Multi-head scaled dot-product attention with an additive float mask.
 
 use super::activation::softmax_in_place;
-use super::matmul::{MatRef, gemm_into};
+use super::matmul::{MatMut, MatRef, gemm_into};
 use crate::tensor::{ShapeError, Tensor};
 
 /// `softmax(q·kᵀ·scale + mask)·v` for each of `heads` heads.
@@ -67,7 +67,13 @@ pub fn scaled_dot_product_attention(
             row_stride: 1,
             col_stride: qk_width,
         };
-        gemm_into(lq, lk, d, &mut scores, 0, lk, q_h, k_t, false);
+        gemm_into(
+            (lq, lk, d),
+            MatMut::row_major(&mut scores, lk),
+            q_h,
+            k_t,
+            false,
+        );
         let mask_h = mask.map(|m| {
             let start = if per_head_mask { h * lq * lk } else { 0 };
             &m.data()[start..start + lq * lk]
@@ -87,13 +93,14 @@ pub fn scaled_dot_product_attention(
             row_stride: v_width,
             col_stride: 1,
         };
+        let dst = MatMut {
+            data: out.data_mut(),
+            offset: h * dv,
+            row_stride: v_width,
+        };
         gemm_into(
-            lq,
-            dv,
-            lk,
-            out.data_mut(),
-            h * dv,
-            v_width,
+            (lq, dv, lk),
+            dst,
             MatRef::row_major(&scores, lk),
             v_h,
             false,

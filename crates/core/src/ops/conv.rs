@@ -1,7 +1,7 @@
 //! One-dimensional convolution with PyTorch's `nn.Conv1d` semantics (stride, dilation, groups, zero
 //! or replicate padding), computed as im2col followed by a GEMM per group.
 
-use super::matmul::{MatRef, gemm_into};
+use super::matmul::{MatMut, MatRef, gemm_into};
 use crate::tensor::{ShapeError, Tensor};
 
 /// How the input is extended beyond its ends.
@@ -145,13 +145,14 @@ pub fn conv1d(
             row_stride: col_rows,
             col_stride: 1,
         };
+        let dst = MatMut {
+            data: out.data_mut(),
+            offset: g * out_per_group * out_steps,
+            row_stride: out_steps,
+        };
         gemm_into(
-            out_per_group,
-            out_steps,
-            col_rows,
-            out.data_mut(),
-            g * out_per_group * out_steps,
-            out_steps,
+            (out_per_group, out_steps, col_rows),
+            dst,
             w,
             MatRef::row_major(&cols, out_steps),
             bias.is_some(),

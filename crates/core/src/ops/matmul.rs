@@ -4,10 +4,15 @@
 //! application decides how many cores facetalk uses. `gemm` splits work over output blocks only, so
 //! results are bit-identical whatever the thread count.
 
+use super::matvec::matvec;
 use crate::tensor::{ShapeError, Tensor};
 
 /// Products smaller than this many multiply-adds run on the calling thread.
 const PARALLEL_MIN_MACS: usize = 1 << 18;
+
+/// Inputs of at most this many rows go through the matrix-vector kernel, one row at a time: for
+/// them a dot product per weight row beats the blocked GEMM (measured in `benches/gemm.rs`).
+const MATVEC_MAX_ROWS: usize = 2;
 
 /// A strided, read-only matrix operand: element `(r, c)` is at `data[offset + r*row_stride + c*col_stride]`.
 #[derive(Clone, Copy)]
@@ -49,19 +54,33 @@ impl<'a> MatRef<'a> {
     }
 }
 
-/// `dst[m×n] (+)= lhs[m×k] · rhs[k×n]`, with `dst` row-major with row stride `dst_row_stride`.
+/// A strided, writable matrix: element `(r, c)` is at `data[offset + r*row_stride + c]`.
+pub(crate) struct MatMut<'a> {
+    pub data: &'a mut [f32],
+    pub offset: usize,
+    pub row_stride: usize,
+}
+
+impl<'a> MatMut<'a> {
+    /// A contiguous row-major matrix with `cols` columns.
+    pub fn row_major(data: &'a mut [f32], cols: usize) -> Self {
+        Self {
+            data,
+            offset: 0,
+            row_stride: cols,
+        }
+    }
+}
+
+/// `dst[m×n] (+)= lhs[m×k] · rhs[k×n]` for `(m, n, k) = dims`.
 ///
 /// With `accumulate`, the product is added to what `dst` holds; otherwise `dst` is overwritten.
 ///
 /// # Panics
 /// If an operand view does not fit inside its slice (a bug in the caller, never input-dependent).
 pub(crate) fn gemm_into(
-    m: usize,
-    n: usize,
-    k: usize,
-    dst: &mut [f32],
-    dst_offset: usize,
-    dst_row_stride: usize,
+    (m, n, k): (usize, usize, usize),
+    dst: MatMut<'_>,
     lhs: MatRef<'_>,
     rhs: MatRef<'_>,
     accumulate: bool,
@@ -69,6 +88,11 @@ pub(crate) fn gemm_into(
     if m == 0 || n == 0 {
         return;
     }
+    let MatMut {
+        data: dst,
+        offset: dst_offset,
+        row_stride: dst_row_stride,
+    } = dst;
     let dst_view = MatRef {
         data: dst,
         offset: dst_offset,
@@ -134,12 +158,8 @@ pub fn matmul(a: &Tensor, b: &Tensor) -> Result<Tensor, ShapeError> {
     }
     let mut out = Tensor::zeros([m, n]);
     gemm_into(
-        m,
-        n,
-        k,
-        out.data_mut(),
-        0,
-        n,
+        (m, n, k),
+        MatMut::row_major(out.data_mut(), n),
         MatRef::row_major(a.data(), k),
         MatRef::row_major(b.data(), n),
         false,
@@ -159,12 +179,8 @@ pub fn matmul_transposed(a: &Tensor, b: &Tensor) -> Result<Tensor, ShapeError> {
     }
     let mut out = Tensor::zeros([m, n]);
     gemm_into(
-        m,
-        n,
-        k,
-        out.data_mut(),
-        0,
-        n,
+        (m, n, k),
+        MatMut::row_major(out.data_mut(), n),
         MatRef::row_major(a.data(), k),
         MatRef::transposed(b.data(), k),
         false,
@@ -173,6 +189,8 @@ pub fn matmul_transposed(a: &Tensor, b: &Tensor) -> Result<Tensor, ShapeError> {
 }
 
 /// PyTorch's `nn.Linear`: `x · weightᵀ + bias` for `x: [m, in]`, `weight: [out, in]`, `bias: [out]`.
+///
+/// A single row (an autoregressive step) takes the matrix-vector kernel; more rows take `gemm`.
 pub fn linear(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>) -> Result<Tensor, ShapeError> {
     let (m, k) = x.dims2("linear")?;
     let (n, k2) = weight.dims2("linear")?;
@@ -192,17 +210,19 @@ pub fn linear(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>) -> Result<Tens
         }
         out.add_row_assign(bias.data())?;
     }
-    gemm_into(
-        m,
-        n,
-        k,
-        out.data_mut(),
-        0,
-        n,
-        MatRef::row_major(x.data(), k),
-        MatRef::transposed(weight.data(), k),
-        bias.is_some(),
-    );
+    if m <= MATVEC_MAX_ROWS {
+        for (row, dst) in x.rows().zip(out.data_mut().chunks_exact_mut(n.max(1))) {
+            matvec(weight.data(), row, dst, bias.is_some());
+        }
+    } else {
+        gemm_into(
+            (m, n, k),
+            MatMut::row_major(out.data_mut(), n),
+            MatRef::row_major(x.data(), k),
+            MatRef::transposed(weight.data(), k),
+            bias.is_some(),
+        );
+    }
     Ok(out)
 }
 

@@ -10,6 +10,7 @@ pub mod attention;
 pub mod conv;
 pub mod interpolate;
 pub mod matmul;
+mod matvec;
 pub mod norm;
 
 pub use activation::{Activation, gelu_erf, gelu_tanh, softmax_last_dim};
