@@ -2,8 +2,10 @@
 //! weights per frame out.
 
 mod phones;
+mod prosody;
 
 pub use phones::{
     OVERLAP_TOLERANCE_SECS, ParseError, ParseErrorKind, Phone, PhoneSegment, SegmentProblem,
     UnknownPhone, normalize_segments, parse_phone_tsv,
 };
+pub use prosody::{MAX_PITCH_HZ, MIN_PITCH_HZ, Prosody, ProsodyError};
