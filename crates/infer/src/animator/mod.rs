@@ -1,6 +1,8 @@
 //! The phone-driven animator: timed ARPAbet phones (and optional prosody) in, 52 ARKit blendshape
 //! weights per frame out.
 
+mod articulation;
+mod coarticulation;
 mod phones;
 mod prosody;
 mod random;
