@@ -157,8 +157,10 @@ fn bilabials_close_the_lips_in_every_style() {
             let t = mid(s);
             let close = w(motion, "mouthClose", t);
             let jaw = w(motion, "jawOpen", t);
+            // Sealed: mouthClose cancels what the jaw still opens, to within 0.02 of jawOpen
+            // (about 0.7 mm of lip gap on the default head, where jawOpen = 1 parts them 35 mm).
             assert!(
-                close >= 0.6 && jaw <= 0.08,
+                jaw - close <= 0.02 && close <= jaw + 1e-6 && jaw <= 0.08,
                 "{label}: {} at {t:.3}s: mouthClose {close}, jawOpen {jaw}",
                 s.phone
             );
@@ -492,7 +494,7 @@ fn weights_stay_in_range_for_random_input() {
                 w(&motion, "jawOpen", mid(s)),
             );
             assert!(
-                close >= 0.5 && jaw <= 0.1,
+                jaw - close <= 0.02 && close <= jaw + 1e-6 && jaw <= 0.1,
                 "case {case}: {s:?}: {close} {jaw}"
             );
         }
@@ -504,7 +506,12 @@ fn tsv_input_animates_and_errors_are_reported() {
     let text = "# bob\n0\t0.3\tsil\n0.3\t0.37\tB\n0.37\t0.53\tAA1\n0.53\t0.6\tb\n0.6\t0.9\tsp\n";
     let segments = parse_phone_tsv(text).unwrap();
     let motion = animate(&segments, &Style::neutral());
-    assert!(w(&motion, "mouthClose", 0.335) > 0.6);
+    let (close, jaw) = (
+        w(&motion, "mouthClose", 0.335),
+        w(&motion, "jawOpen", 0.335),
+    );
+    assert!(jaw < 0.08 && jaw - close <= 0.02);
+    assert!(w(&motion, "mouthPressLeft", 0.335) > 0.2);
     assert!(w(&motion, "jawOpen", 0.45) > 0.45);
 
     let bad = [PhoneSegment::new(Phone::Aa, 0.2, 0.1)];

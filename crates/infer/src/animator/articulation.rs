@@ -8,7 +8,10 @@
 //! Phonetic classes:
 //!
 //! - bilabials `P B M`: lips closed for real (`mouthClose`, `mouthPress*`, a little `mouthRoll*`),
-//!   jaw nearly shut, with overwhelming, narrow dominance of lips and jaw;
+//!   jaw nearly shut, with overwhelming, narrow dominance of lips and jaw. In these tables
+//!   `mouthClose` is the *fraction of the jaw's opening that the lips seal* (1 = lips meet whatever
+//!   the jaw does); [`super::animate_phones`] turns it into the ARKit weight `mouthClose × jawOpen`,
+//!   because on ARKit rigs mouthClose above jawOpen pushes the lips through each other;
 //! - labiodentals `F V`: lower lip tucked under the upper teeth (`mouthRollLower`, a little
 //!   `mouthUpperUp`, no `mouthLowerDown`), small jaw, strong lip dominance;
 //! - vowels: jaw by height (open `AA AE AO AW AY` ≈ 0.55–0.62, mid `AH EH OW OY EY` ≈ 0.3–0.45,
@@ -390,17 +393,17 @@ fn targets(phone: Phone, silence_longness: f64) -> (Pose, Option<Pose>) {
         ]),
         P | B => one(&[
             ("jawOpen", 0.03),
-            ("mouthClose", 0.8),
-            ("mouthPress", 0.4),
-            ("mouthRollLower", 0.15),
-            ("mouthRollUpper", 0.12),
+            ("mouthClose", 1.0),
+            ("mouthPress", 0.35),
+            ("mouthRollLower", 0.08),
+            ("mouthRollUpper", 0.06),
         ]),
         M => one(&[
             ("jawOpen", 0.03),
-            ("mouthClose", 0.8),
-            ("mouthPress", 0.3),
-            ("mouthRollLower", 0.12),
-            ("mouthRollUpper", 0.1),
+            ("mouthClose", 1.0),
+            ("mouthPress", 0.25),
+            ("mouthRollLower", 0.06),
+            ("mouthRollUpper", 0.05),
         ]),
         F | V => one(&[
             ("jawOpen", 0.06),
@@ -498,7 +501,7 @@ mod tests {
     fn phonetic_classes() {
         let w = |phone, name| articulation(phone, 1.0).first[channel(name)];
         for p in [Phone::P, Phone::B, Phone::M] {
-            assert!(w(p, "mouthClose") >= 0.7 && w(p, "jawOpen") <= 0.05);
+            assert!(w(p, "mouthClose") == 1.0 && w(p, "jawOpen") <= 0.05);
             assert!(articulation(p, 1.0).contact);
         }
         assert!(w(Phone::F, "mouthRollLower") > 0.4 && w(Phone::V, "mouthLowerDownLeft") == 0.0);

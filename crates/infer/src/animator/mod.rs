@@ -80,6 +80,10 @@ const GAIN_RANGE: (f32, f32) = (0.3, 1.8);
 struct Shaping {
     /// `jawOpen`, scaled with the jaw gain.
     jaw: usize,
+    /// `mouthClose`, blended as a lip-seal fraction and then applied against the jaw.
+    close: usize,
+    /// Channels that part the lips (funnel, lower lip down, upper lip up), which yield to a seal.
+    parting: Vec<usize>,
     /// Lip-shape channels scaled with the lip gain (contacts — close, press, roll — are not).
     lips: Vec<usize>,
     /// The smile channels, which get the style's smile bias.
@@ -105,6 +109,12 @@ impl Shaping {
         ];
         Self {
             jaw: channel("jawOpen"),
+            close: channel("mouthClose"),
+            parting: ["mouthLowerDown", "mouthUpperUp"]
+                .iter()
+                .flat_map(|name| channels(name))
+                .chain([channel("mouthFunnel")])
+                .collect(),
             lips: [
                 "mouthLowerDown",
                 "mouthUpperUp",
@@ -194,6 +204,16 @@ pub fn animate_phones(
                 pose[l] *= 1.0 + lean;
                 pose[r] *= 1.0 - lean;
             }
+            // On ARKit rigs mouthClose closes the lips *against an open jaw*: at mouthClose =
+            // jawOpen the lips meet, above it they pass through each other. It is blended as the
+            // fraction of the jaw's opening the lips seal (1 at a bilabial) and applied here.
+            // Lips cannot be sealed and parted at once: at a seal the channels that part them
+            // (funnel, lip raisers) give way, so anticipatory rounding at a bilabial is a pucker.
+            let seal = pose[shaping.close].clamp(0.0, 1.0);
+            for &i in &shaping.parting {
+                pose[i] *= 1.0 - seal;
+            }
+            pose[shaping.close] = seal * pose[shaping.jaw].clamp(0.0, 1.0);
             upper.apply(t, &mut pose);
             pose.iter()
                 .map(|&w| {
