@@ -23,12 +23,12 @@ use crate::output::write_atomic;
 #[derive(Debug, Error)]
 pub enum ExportError {
     /// Writing the file failed (nothing is left at the destination).
-    #[error("{}: cannot write: {source}", path.display())]
+    #[error("{}: cannot write: {cause}", path.display())]
     Io {
         /// The destination.
         path: PathBuf,
         /// The I/O error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The data cannot be represented (too large, no frames, …).
     #[error("cannot export glTF: {0}")]
@@ -63,7 +63,7 @@ pub fn write_animation_glb(
     let bytes = animation_glb(rig, motion)?;
     write_atomic(path, &bytes).map_err(|source| ExportError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })
 }
 

@@ -19,12 +19,12 @@ use crate::tensor::Tensor;
 #[derive(Debug, Error)]
 pub enum WeightsError {
     /// The file could not be opened or mapped.
-    #[error("{}: cannot read weights: {source}", path.display())]
+    #[error("{}: cannot read weights: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The I/O error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file is not a valid safetensors file (truncated, bad header, overlapping data, …).
     #[error("{}: not a valid safetensors file: {reason}", path.display())]
@@ -91,7 +91,7 @@ impl Weights {
         let path = path.as_ref().to_path_buf();
         let io = |source| WeightsError::Io {
             path: path.clone(),
-            source,
+            cause: source,
         };
         let file = File::open(&path).map_err(io)?;
         // SAFETY: the mapping is read-only; the documented contract is that the file is not

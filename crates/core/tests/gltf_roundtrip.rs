@@ -2,46 +2,17 @@
 //! no errors (`tools/gltf-validator`, installed by `npm ci --prefix tools/gltf-validator`).
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use facetalk_core::gltf_export::{animation_glb, write_animation_glb};
 use facetalk_core::import::{load_gltf_rig, parse_gltf_rig};
 use facetalk_core::{Material, Mesh, MorphRig, MorphTarget, Motion, Submesh};
 
+#[path = "../../../tests/support/khronos.rs"]
+mod khronos;
+use khronos::khronos_validate;
+
 fn repo_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// Runs the Khronos validator on `file`; returns (errors, warnings, messages).
-fn khronos_validate(file: &Path) -> (u64, u64, Vec<String>) {
-    let tool = repo_root().join("tools/gltf-validator");
-    assert!(
-        tool.join("node_modules/gltf-validator").exists(),
-        "the Khronos glTF validator is not installed: run `npm ci --prefix tools/gltf-validator`"
-    );
-    let out = Command::new("node")
-        .arg(tool.join("validate.mjs"))
-        .arg(file)
-        .output()
-        .expect("node must be on PATH to run the glTF validator");
-    let report: serde_json::Value = serde_json::from_slice(
-        out.stdout
-            .split(|&b| b == b'\n')
-            .next()
-            .expect("validator printed nothing"),
-    )
-    .unwrap_or_else(|e| panic!("validator output unreadable ({e}): {out:?}"));
-    let messages = report["messages"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|m| m.as_str().unwrap().to_string())
-        .collect();
-    (
-        report["errors"].as_u64().unwrap(),
-        report["warnings"].as_u64().unwrap(),
-        messages,
-    )
 }
 
 /// A 3×3 vertex grid split into two materials, with two sparse targets.

@@ -25,12 +25,12 @@ const RESAMPLER_CHUNK: usize = 1024;
 #[derive(Debug, Error)]
 pub enum AudioError {
     /// The file could not be opened.
-    #[error("{}: cannot read: {source}", path.display())]
+    #[error("{}: cannot read: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The I/O error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file is not audio in a supported format (WAV, FLAC, MP3, OGG/Vorbis).
     #[error("{}: not a supported audio file: {detail}", path.display())]
@@ -76,7 +76,7 @@ impl Audio {
 pub fn load_audio_16k(path: &Path) -> Result<Audio, AudioError> {
     let file = File::open(path).map_err(|source| AudioError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })?;
     let unsupported = |detail: String| AudioError::Unsupported {
         path: path.to_path_buf(),

@@ -6,11 +6,13 @@
 //!   prosody) into ARKit-52 blendshape [`Motion`](facetalk_core::Motion) — a product feature for
 //!   text-to-speech engines that report phones, and the teacher that generates training motion;
 //! - [`assets`]: the default head every install carries;
-//! - [`audio`]: audio files decoded to 16 kHz mono.
+//! - [`audio`]: audio files decoded to 16 kHz mono;
+//! - [`export`]: motion written for engines and pipelines (avatars, Live Link CSV, NPY, OBJ).
 
 pub mod animator;
 pub mod assets;
 pub mod audio;
+pub mod export;
 
 pub use animator::{
     AnimatorError, ParseError, Phone, PhoneSegment, Prosody, ProsodyError, Style, animate_phones,

@@ -20,7 +20,7 @@ pub fn load_gltf_rig(path: impl AsRef<Path>) -> Result<MorphRig, ImportError> {
     let path = path.as_ref();
     let bytes = std::fs::read(path).map_err(|source| ImportError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })?;
     parse_gltf_rig(&bytes, path)
 }
@@ -29,7 +29,7 @@ pub fn load_gltf_rig(path: impl AsRef<Path>) -> Result<MorphRig, ImportError> {
 pub fn parse_gltf_rig(bytes: &[u8], path: &Path) -> Result<MorphRig, ImportError> {
     let document = gltf::Gltf::from_slice(bytes).map_err(|source| ImportError::Gltf {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })?;
     let buffers = load_buffers(&document, path)?;
     let instances = mesh_instances(&document);
@@ -95,7 +95,10 @@ fn read_uri(uri: &str, path: &Path) -> Result<Vec<u8>, ImportError> {
             .map_err(|e| ImportError::invalid(path, format!("bad base64 buffer: {e}")));
     }
     let file = path.parent().unwrap_or(Path::new(".")).join(uri);
-    std::fs::read(&file).map_err(|source| ImportError::Io { path: file, source })
+    std::fs::read(&file).map_err(|source| ImportError::Io {
+        path: file,
+        cause: source,
+    })
 }
 
 /// Every (mesh, world transform) reachable from the default scene (or the first scene, or, with no

@@ -14,28 +14,28 @@ pub use self::obj::load_obj_mesh;
 #[derive(Debug, Error)]
 pub enum ImportError {
     /// The file (or a buffer it refers to) could not be read.
-    #[error("{}: cannot read: {source}", path.display())]
+    #[error("{}: cannot read: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The I/O error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The glTF parser rejected the file.
-    #[error("{}: not a valid glTF/GLB file: {source}", path.display())]
+    #[error("{}: not a valid glTF/GLB file: {cause}", path.display())]
     Gltf {
         /// The file.
         path: PathBuf,
         /// The parser's error.
-        source: ::gltf::Error,
+        cause: ::gltf::Error,
     },
     /// The OBJ parser rejected the file.
-    #[error("{}: not a valid OBJ file: {source}", path.display())]
+    #[error("{}: not a valid OBJ file: {cause}", path.display())]
     Obj {
         /// The file.
         path: PathBuf,
         /// The parser's error.
-        source: tobj::LoadError,
+        cause: tobj::LoadError,
     },
     /// The file parsed but its content cannot be used (no mesh, bad buffers, bad geometry…).
     #[error("{}: {detail}", path.display())]

@@ -20,16 +20,16 @@ pub fn load_obj_mesh(path: impl AsRef<Path>) -> Result<Mesh, ImportError> {
     let (models, _) = tobj::load_obj(path, &options).map_err(|source| match source {
         tobj::LoadError::OpenFileFailed => ImportError::Io {
             path: path.to_path_buf(),
-            source: std::io::Error::new(std::io::ErrorKind::NotFound, "cannot open the file"),
+            cause: std::io::Error::new(std::io::ErrorKind::NotFound, "cannot open the file"),
         },
         source => ImportError::Obj {
             path: path.to_path_buf(),
-            source,
+            cause: source,
         },
     })?;
     let text = std::fs::read_to_string(path).map_err(|source| ImportError::Io {
         path: path.to_path_buf(),
-        source,
+        cause: source,
     })?;
     let positions = file_order_positions(&text, path)?;
     // tobj renumbers each object's vertices by first use; map them back to the file's numbering

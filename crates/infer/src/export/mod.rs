@@ -1,0 +1,34 @@
+//! Motion out, in the formats engines and pipelines read: the default head as GLB (in
+//! `facetalk_core::gltf_export`), a user's own glTF avatar ([`avatar`]), Epic's Live Link Face CSV
+//! ([`live_link`]), NumPy arrays ([`npy`]) and one OBJ per frame ([`obj_sequence`]).
+
+pub mod avatar;
+pub mod live_link;
+pub mod npy;
+pub mod obj_sequence;
+pub mod retarget;
+
+use std::path::PathBuf;
+
+use thiserror::Error;
+
+/// A motion could not be written in the requested format. Variants name the file.
+#[derive(Debug, Error)]
+pub enum ExportError {
+    /// Reading the input or writing the output failed.
+    #[error("{}: {cause}", path.display())]
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// The I/O error.
+        cause: std::io::Error,
+    },
+    /// The input (an avatar, a motion) cannot be used for this export.
+    #[error("{}: {detail}", path.display())]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
+}

@@ -1,0 +1,74 @@
+//! One Wavefront OBJ per frame (`frame_000000.obj`, …) of a rig posed by a motion, for tools that
+//! read mesh sequences. The directory is assembled beside the destination and renamed into place,
+//! so a failure leaves no partial output.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use facetalk_core::{MorphRig, Motion};
+
+use super::ExportError;
+
+/// Writes `dir/frame_NNNNNN.obj` for every frame. `dir` must not exist, or be empty.
+pub fn write_obj_sequence(dir: &Path, rig: &MorphRig, motion: &Motion) -> Result<(), ExportError> {
+    let io = |path: &Path, source| ExportError::Io {
+        path: path.to_path_buf(),
+        cause: source,
+    };
+    if dir.exists() {
+        let mut entries = std::fs::read_dir(dir).map_err(|e| io(dir, e))?;
+        if entries.next().is_some() {
+            return Err(ExportError::Invalid {
+                path: dir.to_path_buf(),
+                detail: "the output directory is not empty".into(),
+            });
+        }
+    }
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let staging = tempfile::Builder::new()
+        .prefix(".facetalk-frames-")
+        .tempdir_in(parent)
+        .map_err(|e| io(parent, e))?;
+    let faces = face_lines(rig);
+    let (frames, _) = motion.remap(&rig.target_names());
+    let mut posed = Vec::new();
+    for (t, weights) in frames.iter().enumerate() {
+        rig.pose_into(weights, &mut posed)
+            .map_err(|e| ExportError::Invalid {
+                path: dir.to_path_buf(),
+                detail: e.to_string(),
+            })?;
+        let mut text = String::with_capacity(posed.len() * 32 + faces.len());
+        let _ = writeln!(
+            text,
+            "# facetalk frame {t} ({:.4} s)",
+            t as f32 / motion.fps
+        );
+        for p in &posed {
+            let _ = writeln!(text, "v {:.6} {:.6} {:.6}", p[0], p[1], p[2]);
+        }
+        text.push_str(&faces);
+        let path = staging.path().join(format!("frame_{t:06}.obj"));
+        std::fs::write(&path, text).map_err(|e| io(&path, e))?;
+    }
+    if dir.exists() {
+        std::fs::remove_dir(dir).map_err(|e| io(dir, e))?;
+    }
+    let staged = staging.keep();
+    std::fs::rename(&staged, dir).map_err(|e| {
+        let _ = std::fs::remove_dir_all(&staged);
+        io(dir, e)
+    })
+}
+
+/// The `f a b c` lines (1-based) of every triangle, shared by all frames.
+fn face_lines(rig: &MorphRig) -> String {
+    let mut faces = String::new();
+    for [a, b, c] in rig.mesh.triangles() {
+        let _ = writeln!(faces, "f {} {} {}", a + 1, b + 1, c + 1);
+    }
+    faces
+}

@@ -1,0 +1,299 @@
+//! The `facetalk` binary: every export format from phone timings, a user's avatar, and bad input
+//! that must end in a clear error, a non-zero exit code and no output file.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use facetalk_core::gltf_export::animation_glb;
+use facetalk_core::import::load_gltf_rig;
+use facetalk_core::{Material, Mesh, MorphRig, MorphTarget, Motion, Submesh};
+
+#[path = "../../../tests/support/khronos.rs"]
+mod khronos;
+use khronos::khronos_validate;
+
+fn repo(path: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .join(path)
+}
+
+fn facetalk(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_facetalk"))
+        .args(args)
+        .output()
+        .expect("the facetalk binary runs")
+}
+
+fn sample_phones() -> String {
+    repo("assets/samples/hello.tsv").display().to_string()
+}
+
+fn animate_to(out: &Path, extra: &[&str]) -> Output {
+    let phones = sample_phones();
+    let out = out.display().to_string();
+    let mut args = vec!["animate", "--phones", phones.as_str(), "-o", out.as_str()];
+    args.extend_from_slice(extra);
+    facetalk(&args)
+}
+
+fn assert_ok(output: &Output) {
+    assert!(
+        output.status.success(),
+        "facetalk failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+}
+
+#[test]
+fn glb_of_the_default_head_is_valid_and_animated() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("talk.glb");
+    let wav = repo("assets/samples/hello.wav").display().to_string();
+    assert_ok(&animate_to(
+        &out,
+        &["--audio", &wav, "--style", "expressive"],
+    ));
+    let (errors, warnings, messages) = khronos_validate(&out);
+    assert_eq!((errors, warnings), (0, 0), "{messages:#?}");
+    let doc = gltf::Gltf::open(&out).unwrap();
+    assert_eq!(doc.animations().count(), 1);
+    assert_eq!(load_gltf_rig(&out).unwrap().targets.len(), 52);
+}
+
+#[test]
+fn json_csv_npy_and_obj_exports() {
+    let dir = tempfile::tempdir().unwrap();
+
+    let json = dir.path().join("talk.json");
+    assert_ok(&animate_to(&json, &["--fps", "60"]));
+    let value: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let motion: Motion = serde_json::from_value(value.clone()).unwrap();
+    motion.validate().unwrap();
+    assert_eq!(motion.fps, 60.0);
+    assert_eq!(motion.names.len(), 52);
+    assert!(value["audio"].is_null());
+    let frames = motion.frames.len();
+
+    let csv = dir.path().join("talk.csv");
+    assert_ok(&animate_to(&csv, &["--fps", "60"]));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert!(
+        lines
+            .next()
+            .unwrap()
+            .starts_with("Timecode,BlendShapeCount,EyeBlinkLeft,")
+    );
+    assert_eq!(lines.count(), frames);
+
+    let npy = dir.path().join("weights.npy");
+    assert_ok(&animate_to(&npy, &["--fps", "60"]));
+    let file = npyz::NpyFile::new(std::fs::File::open(&npy).unwrap()).unwrap();
+    assert_eq!(file.shape(), &[frames as u64, 52]);
+
+    let vertices = dir.path().join("vertices.npy");
+    assert_ok(&animate_to(&vertices, &["--vertices"]));
+    let file = npyz::NpyFile::new(std::fs::File::open(&vertices).unwrap()).unwrap();
+    let shape = file.shape().to_vec();
+    assert_eq!((shape[1], shape[2]), (5067, 3));
+
+    let objs = dir.path().join("frames/");
+    assert_ok(&animate_to(&objs, &[]));
+    let count = std::fs::read_dir(&objs).unwrap().count();
+    assert_eq!(count as u64, shape[0]);
+    let first = std::fs::read_to_string(objs.join("frame_000000.obj")).unwrap();
+    assert_eq!(first.lines().filter(|l| l.starts_with("v ")).count(), 5067);
+}
+
+/// A tiny avatar whose targets use other spellings, plus one that is not ARKit.
+fn write_avatar(path: &Path) {
+    let mut mesh = Mesh {
+        positions: vec![[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0]],
+        normals: vec![],
+        uvs: None,
+        colors: None,
+        submeshes: vec![Submesh {
+            material: 0,
+            indices: vec![0, 1, 2],
+        }],
+        materials: vec![Material::new("skin", [0.8, 0.6, 0.5, 1.0], 0.5)],
+    };
+    mesh.recompute_normals();
+    let target = |name: &str, v: u32| MorphTarget {
+        name: name.into(),
+        indices: vec![v],
+        deltas: vec![[0.0, -0.01, 0.0]],
+    };
+    let rig = MorphRig::new(
+        mesh,
+        vec![
+            target("JawOpen", 0),
+            target("EyeBlink_L", 1),
+            target("viseme_aa", 2),
+        ],
+    )
+    .unwrap();
+    std::fs::write(path, animation_glb(&rig, None).unwrap()).unwrap();
+}
+
+#[test]
+fn drives_a_users_avatar_by_target_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let avatar = dir.path().join("avatar.glb");
+    write_avatar(&avatar);
+    let out = dir.path().join("avatar_talking.glb");
+    let output = animate_to(&out, &["--face", avatar.to_str().unwrap()]);
+    assert_ok(&output);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("2 of 3 morph targets driven"), "{stderr}");
+    assert!(stderr.contains("viseme_aa"), "{stderr}");
+    let (errors, _, messages) = khronos_validate(&out);
+    assert_eq!(errors, 0, "{messages:#?}");
+    let doc = gltf::Gltf::open(&out).unwrap();
+    let animation = doc.animations().next().expect("an animation");
+    let output_count = animation.samplers().next().unwrap().output().count();
+    let input_count = animation.samplers().next().unwrap().input().count();
+    assert_eq!(output_count, input_count * 3);
+    // The avatar's own content is still there.
+    let rig = load_gltf_rig(&out).unwrap();
+    assert_eq!(
+        rig.target_names(),
+        vec!["JawOpen", "EyeBlink_L", "viseme_aa"]
+    );
+}
+
+#[test]
+fn bad_input_fails_cleanly_without_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, bytes: &[u8]| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, bytes).unwrap();
+        path.display().to_string()
+    };
+    let good = sample_phones();
+    let bad_tsv = write("bad.tsv", b"0.0\t0.1\tAA\n0.1\tzero\tB\n");
+    let unknown_phone = write("unknown.tsv", b"0.0\t0.1\tXQ\n");
+    let not_glb = write("not_avatar.glb", b"hello");
+    let no_targets = {
+        let path = dir.path().join("static.glb");
+        let mut mesh = Mesh {
+            positions: vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            normals: vec![],
+            uvs: None,
+            colors: None,
+            submeshes: vec![Submesh {
+                material: 0,
+                indices: vec![0, 1, 2],
+            }],
+            materials: vec![Material::new("m", [1.0; 4], 0.5)],
+        };
+        mesh.recompute_normals();
+        let rig = MorphRig::new(mesh, vec![]).unwrap();
+        std::fs::write(&path, animation_glb(&rig, None).unwrap()).unwrap();
+        path.display().to_string()
+    };
+    let not_audio = write("noise.wav", b"RIFF....WAVEjunk");
+    let out = dir.path().join("out.glb");
+    let out_s = out.display().to_string();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["animate", "--phones", "missing.tsv", "-o", &out_s],
+            "missing.tsv",
+        ),
+        (
+            vec!["animate", "--phones", &bad_tsv, "-o", &out_s],
+            "line 2",
+        ),
+        (
+            vec!["animate", "--phones", &unknown_phone, "-o", &out_s],
+            "XQ",
+        ),
+        (
+            vec!["animate", "--phones", &good, "-o", "out.xyz"],
+            "unknown output format",
+        ),
+        (
+            vec![
+                "animate",
+                "--phones",
+                &good,
+                "-o",
+                &out_s,
+                "--style",
+                "nonexistent",
+            ],
+            "unknown style",
+        ),
+        (
+            vec!["animate", "--phones", &good, "-o", &out_s, "--fps", "0"],
+            "fps",
+        ),
+        (
+            vec![
+                "animate", "--phones", &good, "-o", &out_s, "--face", &not_glb,
+            ],
+            "not_avatar.glb",
+        ),
+        (
+            vec![
+                "animate",
+                "--phones",
+                &good,
+                "-o",
+                &out_s,
+                "--face",
+                &no_targets,
+            ],
+            "ARKit",
+        ),
+        (
+            vec![
+                "animate", "--phones", &good, "-o", &out_s, "--audio", &not_audio,
+            ],
+            "noise.wav",
+        ),
+        (
+            vec![
+                "animate",
+                "--phones",
+                &good,
+                "-o",
+                "/nonexistent-dir/out.glb",
+            ],
+            "out.glb",
+        ),
+        (
+            vec!["animate", "--phones", &good, "-o", &out_s, "--vertices"],
+            "--vertices",
+        ),
+    ];
+    for (args, expected) in cases {
+        let output = facetalk(&args);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{args:?} succeeded");
+        assert!(
+            stderr.to_lowercase().contains(&expected.to_lowercase()),
+            "{args:?}: expected `{expected}` in: {stderr}"
+        );
+        assert!(!stderr.contains("panicked"), "{args:?} panicked: {stderr}");
+        assert!(!out.exists(), "{args:?} left {out:?}");
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with(".facetalk"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}
+
+#[test]
+fn info_and_version() {
+    let output = facetalk(&["info"]);
+    assert_ok(&output);
+    let text = String::from_utf8_lossy(&output.stdout);
+    assert!(text.contains("blendshapes (52)") && text.contains("jawOpen"));
+    let version = facetalk(&["--version"]);
+    assert!(String::from_utf8_lossy(&version.stdout).contains(env!("CARGO_PKG_VERSION")));
+}
