@@ -1,0 +1,139 @@
+//! The small PyTorch modules every port is built from (`nn.Linear`, `nn.LayerNorm`), loaded by name
+//! with their expected shapes.
+
+use facetalk_core::ops;
+use facetalk_core::{ShapeError, Tensor, WeightsError, WeightsPrefix};
+
+/// PyTorch's `nn.Linear(in_features, out_features, bias)`: tensors `weight [out, in]` and, with a
+/// bias, `bias [out]`.
+#[derive(Clone, Debug)]
+pub struct Linear {
+    weight: Tensor,
+    bias: Option<Tensor>,
+}
+
+impl Linear {
+    /// Loads `weight` (and `bias` if `bias` is true) under `w`.
+    pub fn load(
+        w: &WeightsPrefix<'_>,
+        in_features: usize,
+        out_features: usize,
+        bias: bool,
+    ) -> Result<Self, WeightsError> {
+        let weight = w.get("weight", &[out_features, in_features])?;
+        let bias = if bias {
+            Some(w.get("bias", &[out_features])?)
+        } else {
+            None
+        };
+        Ok(Self { weight, bias })
+    }
+
+    /// A layer from tensors already in memory (`weight [out, in]`, `bias [out]`).
+    pub fn from_parts(weight: Tensor, bias: Option<Tensor>) -> Result<Self, ShapeError> {
+        let (out_features, _) = weight.dims2("Linear::from_parts")?;
+        if let Some(b) = &bias
+            && b.shape() != [out_features]
+        {
+            return Err(ShapeError::new(
+                "Linear::from_parts",
+                format!(
+                    "bias {:?} does not fit weight {:?}",
+                    b.shape(),
+                    weight.shape()
+                ),
+            ));
+        }
+        Ok(Self { weight, bias })
+    }
+
+    /// `x · weightᵀ + bias` for `x: [m, in]`.
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor, ShapeError> {
+        ops::linear(x, &self.weight, self.bias.as_ref())
+    }
+
+    /// The layer applied to one row of `in` values.
+    pub fn forward_row(&self, x: &[f32]) -> Result<Vec<f32>, ShapeError> {
+        let row = Tensor::from_vec([1, x.len()], x.to_vec())?;
+        Ok(self.forward(&row)?.into_vec())
+    }
+
+    /// Number of inputs.
+    pub fn in_features(&self) -> usize {
+        self.weight.last_dim()
+    }
+
+    /// Number of outputs.
+    pub fn out_features(&self) -> usize {
+        self.weight.shape()[0]
+    }
+}
+
+/// PyTorch's `nn.LayerNorm(size, eps)` with affine parameters `weight [size]`, `bias [size]`.
+#[derive(Clone, Debug)]
+pub struct LayerNorm {
+    weight: Tensor,
+    bias: Tensor,
+    eps: f32,
+}
+
+impl LayerNorm {
+    /// Loads `weight` and `bias` under `w`.
+    pub fn load(w: &WeightsPrefix<'_>, size: usize, eps: f32) -> Result<Self, WeightsError> {
+        Ok(Self {
+            weight: w.get("weight", &[size])?,
+            bias: w.get("bias", &[size])?,
+            eps,
+        })
+    }
+
+    /// The normalisation of every row of `x: [m, size]`.
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor, ShapeError> {
+        ops::layer_norm(x, Some(&self.weight), Some(&self.bias), self.eps)
+    }
+}
+
+/// Splits a `[rows, cols]` matrix into `parts` equal blocks of rows (PyTorch's packed
+/// `in_proj_weight` / `to_qkv` layouts: q rows first, then k, then v).
+pub fn split_rows(t: &Tensor, parts: usize) -> Result<Vec<Tensor>, ShapeError> {
+    let shape = t.shape().to_vec();
+    let rows = shape.first().copied().unwrap_or(0);
+    if parts == 0 || !rows.is_multiple_of(parts) {
+        return Err(ShapeError::new(
+            "split_rows",
+            format!("{rows} rows cannot be split into {parts} parts"),
+        ));
+    }
+    let per = t.len() / parts;
+    let mut part_shape = shape;
+    part_shape[0] = rows / parts;
+    t.data()
+        .chunks_exact(per.max(1))
+        .take(parts)
+        .map(|chunk| Tensor::from_vec(part_shape.clone(), chunk.to_vec()))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split_rows_keeps_order() {
+        let t = Tensor::from_vec([6], (0..6).map(|v| v as f32).collect()).unwrap();
+        let parts = split_rows(&t, 3).unwrap();
+        assert_eq!(parts[1].data(), &[2.0, 3.0]);
+        assert_eq!(parts[2].shape(), &[2]);
+        assert!(split_rows(&t, 4).is_err());
+    }
+
+    #[test]
+    fn linear_row_and_columns() {
+        let w = Tensor::from_vec([2, 3], vec![1., 2., 3., 4., 5., 6.]).unwrap();
+        let b = Tensor::from_vec([2], vec![0.5, -0.5]).unwrap();
+        let lin = Linear::from_parts(w, Some(b)).unwrap();
+        assert_eq!(lin.forward_row(&[1., 0., 1.]).unwrap(), vec![4.5, 9.5]);
+        assert_eq!((lin.in_features(), lin.out_features()), (3, 2));
+        assert!(Linear::from_parts(Tensor::zeros([2, 3]), Some(Tensor::zeros([3]))).is_err());
+    }
+}
