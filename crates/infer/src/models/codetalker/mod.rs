@@ -12,12 +12,14 @@
 //! are duplicated, so the instance norm sees two identical frames and outputs 0: the first
 //! fed-back frame is a constant). Stage 2 is causal, so its key/value cache is exact; the stage-1
 //! decoder is not (bidirectional attention, instance-norm statistics over the prefix, replicate
-//! padding), so:
-//! - [`CodeTalkerMode::Exact`] re-decodes the whole prefix each step, computing only what its last
-//!   row depends on. Its cost grows with the square of the length (the attention with the cube).
-//! - [`CodeTalkerMode::Fast`] decodes only the last `window` frames of the prefix, so each step
-//!   costs the same, O(T) in all. It is an approximation; see [`CodeTalkerMode::DEFAULT_WINDOW`]
-//!   for its measured error.
+//! padding). Both modes run it through a [`stage1::PrefixDecoder`], which computes each frame's
+//! convolution once and keeps the instance-norm sums:
+//! - [`CodeTalkerMode::Exact`] runs every prefix frame through the layers after the norm at every
+//!   step (only the last row of the last layer), as the official code's re-decode computes it; the
+//!   cost grows with the square of the length.
+//! - [`CodeTalkerMode::Fast`] runs only the last `window` frames through them; older frames enter
+//!   the attention through cached keys and values. An approximation, O(window) layer work per
+//!   frame; see [`CodeTalkerMode::DEFAULT_WINDOW`] for its measured error.
 //!
 //! The final motion is, in both modes, the official full decode of all codes.
 
@@ -74,7 +76,25 @@ pub enum CodeTalkerMode {
 
 impl CodeTalkerMode {
     /// The window of [`CodeTalkerMode::fast`], in frames.
-    pub const DEFAULT_WINDOW: usize = 32;
+    ///
+    /// Chosen for speed: the layer work per frame is `window` times one frame's (at the official
+    /// sizes ≈ 49 MMAC per frame of window). Measured with `examples/codetalker_fast_error.rs` on
+    /// the peer fixtures (random weights, mean |offset| ≈ 0.07–0.08; no trained checkpoint was
+    /// available), window 8, clip_3p0s (89 / 74 frames) and 20 s (599 / 499 frames):
+    ///
+    /// | model | teacher-forced mean / max \|Δ\| | closed-loop mean \|Δ\|, codes equal |
+    /// |---|---|---|
+    /// | codetalker_vocaset, 3 s | 1.0e-2 / 7.0e-2 | 3.4e-2, 80 % |
+    /// | codetalker_vocaset, 20 s | 8.7e-3 / 7.9e-2 | 3.6e-2, 80 % |
+    /// | codetalker_biwi, 3 s | 9.4e-3 / 7.7e-2 | 2.5e-2, 88 % |
+    /// | codetalker_biwi, 20 s | 5.7e-3 / 8.2e-2 | 2.9e-2, 87 % |
+    ///
+    /// Teacher-forced: the fed-back frame decoded from the exact code prefix, windowed against
+    /// exact (the approximation itself; window 32 halves it again). Closed-loop: a whole fast run
+    /// against the exact one, where the first changed code changes all that follows, which with
+    /// random weights is most codes after it. Without the cached keys and values of older frames
+    /// the teacher-forced error was about 4 times larger.
+    pub const DEFAULT_WINDOW: usize = 8;
 
     /// Fast mode with [`Self::DEFAULT_WINDOW`].
     pub fn fast() -> Self {
@@ -192,8 +212,8 @@ impl CodeTalker {
         mode: CodeTalkerMode,
     ) -> Result<CodeTalkerTrace, ModelError> {
         let window = match mode {
-            CodeTalkerMode::Exact => usize::MAX,
-            CodeTalkerMode::Fast { window } if window >= 2 => window,
+            CodeTalkerMode::Exact => None,
+            CodeTalkerMode::Fast { window } if window >= 2 => Some(window),
             CodeTalkerMode::Fast { window } => {
                 return Err(ModelError::Config(format!(
                     "the fast-mode window must be at least 2 frames, got {window}"
@@ -210,6 +230,7 @@ impl CodeTalker {
         let v3 = self.vertice_map.in_features();
 
         let mut state = self.transformer_decoder.start(&memory)?;
+        let mut prefix = self.autoencoder.prefix_decoder(window);
         let mut decoder_inputs = Vec::with_capacity(frames * d);
         let mut code_indices = Vec::with_capacity(frames * fq);
         let mut codes = Vec::with_capacity(frames * fq * zdim);
@@ -226,16 +247,10 @@ impl CodeTalker {
             if i + 1 == frames {
                 break;
             }
-            let fed = if i == 0 {
-                // `decode(cat([q, q]))[0]`: the official step 0, two identical frames.
-                let twice = Tensor::concat_rows(&[&q.vectors, &q.vectors])?;
-                self.autoencoder.decode(&twice)?.row(0).to_vec()
-            } else {
-                let first = (i + 1).saturating_sub(window);
-                let prefix = &codes[first * fq * zdim..];
-                let prefix = Tensor::from_vec([(i + 1 - first) * fq, zdim], prefix.to_vec())?;
-                self.autoencoder.decode_last(&prefix)?
-            };
+            prefix.push(q.vectors.data())?;
+            // At step 0 the official code decodes the frame twice over (InstanceNorm needs two
+            // frames); the norm then outputs exactly 0, as it does for the single frame here.
+            let fed = prefix.last_frame()?;
             token = self.vertice_map.forward_row(&fed)?;
             for (t, s) in token.iter_mut().zip(&style) {
                 *t += s;

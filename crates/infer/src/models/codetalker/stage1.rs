@@ -9,6 +9,8 @@
 //! `decoder.vertice_map_reverse`; `quantize.embedding.weight`. The two `*_pos_embedding.pe`
 //! buffers are not read: with batch 1 they add their row 0, `[0, 1, 0, 1, …]`, to every frame.
 
+use std::ops::Range;
+
 use facetalk_core::ops::{self, Activation, Conv1d, PaddingMode, gelu_tanh};
 use facetalk_core::{Codebook, Quantized, ShapeError, Tensor, WeightsPrefix};
 use serde::{Deserialize, Serialize};
@@ -136,12 +138,45 @@ impl Transformer {
     /// `x: [n, H]` → `[n, H]`, or only its last row (`[1, H]`) with `last_only`: the last layer
     /// then computes the query, the residuals and the MLP of that row alone (keys and values still
     /// come from every row, the attention being bidirectional).
-    fn forward(&self, mut x: Tensor, last_only: bool) -> Result<Tensor, ShapeError> {
+    fn forward(&self, x: Tensor, last_only: bool) -> Result<Tensor, ShapeError> {
+        self.forward_with_context(x, last_only, None)
+    }
+
+    /// [`forward`](Self::forward) with extra keys and values per layer (rows outside `x` that every
+    /// row of `x` also attends to). With `retire_first`, row 0's keys and values of each layer are
+    /// appended to the context afterwards.
+    fn forward_with_context(
+        &self,
+        mut x: Tensor,
+        last_only: bool,
+        mut context: Option<(&mut [LayerContext], bool)>,
+    ) -> Result<Tensor, ShapeError> {
         for (l, (attn, mlp)) in self.layers.iter().enumerate() {
             let only_last = last_only && l + 1 == self.layers.len();
             let normed = attn.norm.forward(&x)?;
-            let k = attn.k.forward(&normed)?;
-            let v = attn.v.forward(&normed)?;
+            let mut k = attn.k.forward(&normed)?;
+            let mut v = attn.v.forward(&normed)?;
+            let h = x.last_dim();
+            let retired = match context.as_mut() {
+                Some((ctx, retire_first)) => {
+                    let c = &mut ctx[l];
+                    let own = k.len();
+                    let first = if *retire_first {
+                        Some((k.row(0).to_vec(), v.row(0).to_vec()))
+                    } else {
+                        None
+                    };
+                    let mut keys = std::mem::take(&mut c.keys);
+                    keys.extend_from_slice(k.data());
+                    let mut values = std::mem::take(&mut c.values);
+                    values.extend_from_slice(v.data());
+                    let rows = keys.len() / h;
+                    k = Tensor::from_vec([rows, h], keys)?;
+                    v = Tensor::from_vec([rows, h], values)?;
+                    Some((own, first))
+                }
+                None => None,
+            };
             if only_last {
                 let (n, _) = x.dims2("Transformer::forward")?;
                 x = x.slice_rows(n - 1, n)?;
@@ -155,6 +190,19 @@ impl Transformer {
                     ops::scaled_dot_product_attention(&q, &k, &v, attn.heads, attn.scale, None)?;
                 x.add_assign(&attn.to_out.forward(&a)?)?;
             }
+            if let (Some((ctx, _)), Some((own, first))) = (context.as_mut(), retired) {
+                let c = &mut ctx[l];
+                let mut keys = k.into_vec();
+                keys.truncate(keys.len() - own);
+                let mut values = v.into_vec();
+                values.truncate(values.len() - own);
+                if let Some((fk, fv)) = first {
+                    keys.extend(fk);
+                    values.extend(fv);
+                }
+                c.keys = keys;
+                c.values = values;
+            }
             let mut hidden = mlp.l1.forward(&mlp.norm.forward(&x)?)?;
             for v in hidden.data_mut() {
                 *v = gelu_tanh(*v);
@@ -163,6 +211,13 @@ impl Transformer {
         }
         Ok(x)
     }
+}
+
+/// One layer's keys and values of the rows before a decoding window.
+#[derive(Debug, Default, Clone)]
+struct LayerContext {
+    keys: Vec<f32>,
+    values: Vec<f32>,
 }
 
 /// `Conv1d(k=5, padding=2, padding_mode="replicate")` → `LeakyReLU(neg)` → `InstanceNorm1d` (no
@@ -189,6 +244,24 @@ impl ConvBlock {
         let mut y = ops::conv1d(&x.transpose()?, &self.weight, Some(&self.bias), &spec)?;
         self.activation.apply(&mut y);
         ops::instance_norm_time(&y, None, None, 1e-5)?.transpose()
+    }
+
+    /// The convolution and activation (no norm) at output rows `rows` of the `n`-frame sequence
+    /// `x` (time-major, `[n, H]` flattened), replicate padding included: `[rows.len(), H]`.
+    fn conv_rows(&self, x: &[f32], n: usize, rows: Range<usize>) -> Result<Tensor, ShapeError> {
+        let h = self.bias.len();
+        let taps = rows.len() + 4;
+        let mut cols = vec![0.0f32; h * taps];
+        for j in 0..taps {
+            let t = (rows.start + j).saturating_sub(2).min(n - 1);
+            for (c, &v) in x[t * h..(t + 1) * h].iter().enumerate() {
+                cols[c * taps + j] = v;
+            }
+        }
+        let input = Tensor::from_vec([h, taps], cols)?;
+        let mut y = ops::conv1d(&input, &self.weight, Some(&self.bias), &Conv1d::default())?;
+        self.activation.apply(&mut y);
+        y.transpose()
     }
 }
 
@@ -291,15 +364,33 @@ impl MotionDecoder {
         })
     }
 
-    /// All frames, or only the last one with `last_only` (`[1, 3V]`).
-    fn forward(&self, codes: &Tensor, last_only: bool) -> Result<Tensor, ShapeError> {
-        let x = match &self.decoder_linear_embedding_pre {
-            Some(pre) => self.expander.forward(&pre.forward(codes)?)?,
-            None => self.expander.forward(codes)?,
-        };
-        let mut x = self.decoder_linear_embedding.forward(&x)?;
+    /// All frames of the decode, `[T, 3V]`.
+    fn forward(&self, codes: &Tensor) -> Result<Tensor, ShapeError> {
+        let x = self.expander.forward(&self.conv_input(codes)?)?;
+        self.after_norm(x, false, None)
+    }
+
+    /// The input of the `expander` convolution: the codes, through BIWI's
+    /// `decoder_linear_embedding_pre`.
+    fn conv_input(&self, codes: &Tensor) -> Result<Tensor, ShapeError> {
+        match &self.decoder_linear_embedding_pre {
+            Some(pre) => pre.forward(codes),
+            None => Ok(codes.clone()),
+        }
+    }
+
+    /// Everything after the instance norm, for all rows or only the last one (`[1, 3V]`).
+    fn after_norm(
+        &self,
+        normed: Tensor,
+        last_only: bool,
+        context: Option<(&mut [LayerContext], bool)>,
+    ) -> Result<Tensor, ShapeError> {
+        let mut x = self.decoder_linear_embedding.forward(&normed)?;
         add_constant_position(&mut x);
-        let x = self.decoder_transformer.forward(x, last_only)?;
+        let x = self
+            .decoder_transformer
+            .forward_with_context(x, last_only, context)?;
         self.vertice_map_reverse.forward(&x)
     }
 }
@@ -348,6 +439,11 @@ impl VqAutoEncoder {
         &self.config
     }
 
+    /// The codebook (`quantize.embedding.weight`).
+    pub fn codebook(&self) -> &Codebook {
+        &self.quantize
+    }
+
     /// The encoder's output for vertex offsets `[T, 3V]` (motion minus template): the input of
     /// `quantize`, `[T·face_quan_num, zquant_dim]` (chunk `c` of frame `t` at row `t·fq + c`).
     pub fn encode(&self, offsets: &Tensor) -> Result<Tensor, ShapeError> {
@@ -370,12 +466,22 @@ impl VqAutoEncoder {
 
     /// `decode`: quantised codes `[T·fq, zquant_dim]` → vertex offsets `[T, 3V]`.
     pub fn decode(&self, codes: &Tensor) -> Result<Tensor, ShapeError> {
-        self.decoder.forward(&self.frames(codes)?, false)
+        self.decoder.forward(&self.frames(codes)?)
     }
 
-    /// The last row of [`decode`](Self::decode) (`[3V]`), computing only what it depends on.
-    pub fn decode_last(&self, codes: &Tensor) -> Result<Vec<f32>, ShapeError> {
-        Ok(self.decoder.forward(&self.frames(codes)?, true)?.into_vec())
+    /// An empty [`PrefixDecoder`] for this autoencoder: exact with `window` `None`, else
+    /// windowed (see [`PrefixDecoder::last_frame`]).
+    pub fn prefix_decoder(&self, window: Option<usize>) -> PrefixDecoder<'_> {
+        PrefixDecoder {
+            vq: self,
+            window,
+            inputs: Vec::new(),
+            frames: 0,
+            fixed: Vec::new(),
+            sum: vec![0.0; self.config.hidden_size],
+            sum_sq: vec![0.0; self.config.hidden_size],
+            context: vec![LayerContext::default(); self.config.num_hidden_layers],
+        }
     }
 
     /// Codes `[T·fq, zdim]` viewed as frames `[T, fq·zdim]`.
@@ -394,5 +500,127 @@ impl VqAutoEncoder {
         codes
             .clone()
             .reshape([rows / self.config.face_quan_num, code_dim])
+    }
+}
+
+/// Decodes the last frame of a growing code prefix, as `decode(prefix)[-1]`, without redoing the
+/// work that does not change from one frame to the next.
+///
+/// The `expander` convolution output of frame `t` is final once frame `t + 2` exists (only the
+/// last two frames see the replicate padding), so it is computed once and its per-channel sums are
+/// kept for the instance norm; the last two frames are recomputed at each call. What follows the
+/// norm depends on every frame's statistics and runs on every frame (exact) or on a window of the
+/// latest ones (see [`last_frame`](Self::last_frame)).
+#[derive(Debug)]
+pub struct PrefixDecoder<'a> {
+    vq: &'a VqAutoEncoder,
+    /// Frames run through the layers after the norm; `None`: all.
+    window: Option<usize>,
+    /// Convolution inputs of every frame, `[frames, H]`.
+    inputs: Vec<f32>,
+    frames: usize,
+    /// Convolution outputs (after the activation) of the final frames, `[frames − 2, H]`.
+    fixed: Vec<f32>,
+    /// Per-channel sums of `fixed` and of its squares.
+    sum: Vec<f64>,
+    sum_sq: Vec<f64>,
+    context: Vec<LayerContext>,
+}
+
+impl PrefixDecoder<'_> {
+    /// Appends one frame's quantised codes (`face_quan_num · zquant_dim` values).
+    pub fn push(&mut self, frame_codes: &[f32]) -> Result<(), ShapeError> {
+        let code = Tensor::from_vec([1, frame_codes.len()], frame_codes.to_vec())?;
+        self.inputs
+            .extend_from_slice(self.vq.decoder.conv_input(&code)?.data());
+        self.frames += 1;
+        let h = self.vq.config.hidden_size;
+        let final_rows = self.frames.saturating_sub(2);
+        let done = self.fixed.len() / h;
+        if final_rows > done {
+            let rows =
+                self.vq
+                    .decoder
+                    .expander
+                    .conv_rows(&self.inputs, self.frames, done..final_rows)?;
+            for row in rows.rows() {
+                for (c, &v) in row.iter().enumerate() {
+                    self.sum[c] += f64::from(v);
+                    self.sum_sq[c] += f64::from(v) * f64::from(v);
+                }
+            }
+            self.fixed.extend_from_slice(rows.data());
+        }
+        Ok(())
+    }
+
+    /// The decoded last frame (offsets, `[3V]`).
+    ///
+    /// Exact (`window` `None`): `decode(prefix)[-1]`, every frame through the layers after the norm
+    /// (only the last row of the last layer is computed).
+    ///
+    /// Windowed (`Some(w)`, called once per pushed frame): only the last `w` frames run through
+    /// the layers after the norm, whose statistics still cover every frame. Their attention also
+    /// sees each earlier frame through the keys and values it had, layer by layer, at the call
+    /// when it was the oldest frame of the window (its cached "context"); those are the
+    /// approximation, since in the exact decode they keep changing as frames are added. The layers
+    /// cost O(w) per frame; the attention reads all cached frames, O(w·T) per frame, a small term
+    /// at the official sizes.
+    pub fn last_frame(&mut self) -> Result<Vec<f32>, ShapeError> {
+        let n = self.frames;
+        if n == 0 {
+            return Err(ShapeError::new(
+                "PrefixDecoder::last_frame",
+                "no frames pushed",
+            ));
+        }
+        let h = self.vq.config.hidden_size;
+        let fixed_rows = self.fixed.len() / h;
+        let recent = self
+            .vq
+            .decoder
+            .expander
+            .conv_rows(&self.inputs, n, fixed_rows..n)?;
+        // Instance-norm statistics over all n frames (biased variance, in f64).
+        let (mut sum, mut sum_sq) = (self.sum.clone(), self.sum_sq.clone());
+        for row in recent.rows() {
+            for (c, &v) in row.iter().enumerate() {
+                sum[c] += f64::from(v);
+                sum_sq[c] += f64::from(v) * f64::from(v);
+            }
+        }
+        let count = n as f64;
+        let stats: Vec<(f64, f64)> = sum
+            .iter()
+            .zip(&sum_sq)
+            .map(|(&s, &q)| {
+                let mean = s / count;
+                let var = (q / count - mean * mean).max(0.0);
+                (mean, 1.0 / (var + 1e-5).sqrt())
+            })
+            .collect();
+        let first = n - self.window.unwrap_or(n).clamp(1, n);
+        let mut normed = Vec::with_capacity((n - first) * h);
+        for t in first..n {
+            let row = if t < fixed_rows {
+                &self.fixed[t * h..(t + 1) * h]
+            } else {
+                recent.row(t - fixed_rows)
+            };
+            normed.extend(
+                row.iter()
+                    .zip(&stats)
+                    .map(|(&v, &(mean, inv))| ((f64::from(v) - mean) * inv) as f32),
+            );
+        }
+        let normed = Tensor::from_vec([n - first, h], normed)?;
+        // Once the window is full its oldest frame leaves it at the next call: keep its keys and
+        // values as context.
+        let context = self.window.map(|w| (&mut self.context[..], n >= w));
+        Ok(self
+            .vq
+            .decoder
+            .after_norm(normed, true, context)?
+            .into_vec())
     }
 }
