@@ -500,3 +500,52 @@ fn codetalker_fast_mode_against_exact() {
     }
     println!("{}", report.join("\n"));
 }
+
+/// Loading fails with an error that names what is wrong: a size that does not fit a tensor, a
+/// missing file, a foreign format.
+#[test]
+fn load_errors_name_the_problem() {
+    let src = model_dir("faceformer_biwi");
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["model.safetensors", "template.safetensors"] {
+        std::fs::copy(src.join(name), dir.path().join(name)).unwrap();
+    }
+    let config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(src.join("config.json")).unwrap()).unwrap();
+    let write = |value: &serde_json::Value| {
+        std::fs::write(dir.path().join("config.json"), value.to_string()).unwrap();
+    };
+    let mut wrong = config.clone();
+    wrong["faceformer"]["feature_dim"] = 48.into();
+    write(&wrong);
+    let err = PeerModel::load(dir.path()).unwrap_err().to_string();
+    assert!(
+        err.contains("audio_feature_map.weight") && err.contains("[48, 64]"),
+        "{err}"
+    );
+
+    let mut foreign = config.clone();
+    foreign["format"] = "something-else".into();
+    write(&foreign);
+    let err = PeerModel::load(dir.path()).unwrap_err().to_string();
+    assert!(err.contains("something-else"), "{err}");
+
+    write(&config);
+    PeerModel::load(dir.path()).unwrap();
+    std::fs::remove_file(dir.path().join("template.safetensors")).unwrap();
+    let err = PeerModel::load(dir.path()).unwrap_err().to_string();
+    assert!(err.contains("template.safetensors"), "{err}");
+
+    let style = StyleSelection::Subject(9);
+    let model = PeerModel::load(src).unwrap();
+    let err = model
+        .predict(&[0.0; 16_000], style, CodeTalkerMode::Exact)
+        .unwrap_err();
+    assert!(err.to_string().contains("subject 9"), "{err}");
+    let err = model.predict(
+        &[0.0; 300],
+        StyleSelection::Subject(0),
+        CodeTalkerMode::Exact,
+    );
+    assert!(err.unwrap_err().to_string().contains("too few"));
+}

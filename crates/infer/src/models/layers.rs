@@ -98,7 +98,7 @@ impl LayerNorm {
 pub fn split_rows(t: &Tensor, parts: usize) -> Result<Vec<Tensor>, ShapeError> {
     let shape = t.shape().to_vec();
     let rows = shape.first().copied().unwrap_or(0);
-    if parts == 0 || !rows.is_multiple_of(parts) {
+    if shape.is_empty() || parts == 0 || !rows.is_multiple_of(parts) {
         return Err(ShapeError::new(
             "split_rows",
             format!("{rows} rows cannot be split into {parts} parts"),
@@ -125,6 +125,7 @@ mod tests {
         assert_eq!(parts[1].data(), &[2.0, 3.0]);
         assert_eq!(parts[2].shape(), &[2]);
         assert!(split_rows(&t, 4).is_err());
+        assert!(split_rows(&Tensor::zeros(Vec::<usize>::new()), 1).is_err());
     }
 
     #[test]
