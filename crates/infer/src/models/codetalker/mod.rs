@@ -77,24 +77,27 @@ pub enum CodeTalkerMode {
 impl CodeTalkerMode {
     /// The window of [`CodeTalkerMode::fast`], in frames.
     ///
-    /// Chosen for speed: the layer work per frame is `window` times one frame's (at the official
-    /// sizes ≈ 49 MMAC per frame of window). Measured with `examples/codetalker_fast_error.rs` on
-    /// the peer fixtures (random weights, mean |offset| ≈ 0.07–0.08; no trained checkpoint was
-    /// available), window 8, clip_3p0s (89 / 74 frames) and 20 s (599 / 499 frames):
+    /// At the official sizes a fast step is bound by reading the weights (≈ 0.5 GB per frame for
+    /// stage 2, `vertice_map` and the stage-1 layers, whatever the window), not by arithmetic: on a
+    /// shared 2-vCPU machine, 5 s of speech (149 frames) took 13.9 s with window 2, 18.9 s with 8,
+    /// 18.5 s with 16 and 21.7 s with 32 (exact: 35 s). So the window is as large as comes almost
+    /// free. Measured with `examples/codetalker_fast_error.rs` on the peer fixtures (random weights,
+    /// mean |offset| ≈ 0.07–0.08; no trained checkpoint was available), window 16, clip_3p0s
+    /// (89 / 74 frames) and 20 s (599 / 499 frames):
     ///
     /// | model | teacher-forced mean / max \|Δ\| | closed-loop mean \|Δ\|, codes equal |
     /// |---|---|---|
-    /// | codetalker_vocaset, 3 s | 1.0e-2 / 7.0e-2 | 3.4e-2, 80 % |
-    /// | codetalker_vocaset, 20 s | 8.7e-3 / 7.9e-2 | 3.6e-2, 80 % |
-    /// | codetalker_biwi, 3 s | 9.4e-3 / 7.7e-2 | 2.5e-2, 88 % |
-    /// | codetalker_biwi, 20 s | 5.7e-3 / 8.2e-2 | 2.9e-2, 87 % |
+    /// | codetalker_vocaset, 3 s | 6.3e-3 / 3.8e-2 | 3.1e-2, 85 % |
+    /// | codetalker_vocaset, 20 s | 7.9e-3 / 6.9e-2 | 3.4e-2, 81 % |
+    /// | codetalker_biwi, 3 s | 5.1e-3 / 3.5e-2 | 1.4e-2, 96 % |
+    /// | codetalker_biwi, 20 s | 4.7e-3 / 3.6e-2 | 3.2e-2, 84 % |
     ///
     /// Teacher-forced: the fed-back frame decoded from the exact code prefix, windowed against
-    /// exact (the approximation itself; window 32 halves it again). Closed-loop: a whole fast run
-    /// against the exact one, where the first changed code changes all that follows, which with
-    /// random weights is most codes after it. Without the cached keys and values of older frames
-    /// the teacher-forced error was about 4 times larger.
-    pub const DEFAULT_WINDOW: usize = 8;
+    /// exact (the approximation itself; window 8 gives 1.5–2 times these, 32 about half).
+    /// Closed-loop: a whole fast run against the exact one, where the first changed code changes
+    /// all that follows, which with random weights is most codes after it. Without the cached keys
+    /// and values of older frames the teacher-forced error was about 4 times larger.
+    pub const DEFAULT_WINDOW: usize = 16;
 
     /// Fast mode with [`Self::DEFAULT_WINDOW`].
     pub fn fast() -> Self {
