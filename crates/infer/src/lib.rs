@@ -7,12 +7,15 @@
 //!   text-to-speech engines that report phones, and the teacher that generates training motion;
 //! - [`assets`]: the default head every install carries;
 //! - [`audio`]: audio files decoded to 16 kHz mono;
-//! - [`export`]: motion written for engines and pipelines (avatars, Live Link CSV, NPY, OBJ).
+//! - [`export`]: motion written for engines and pipelines (avatars, Live Link CSV, NPY, OBJ);
+//! - [`models`]: pure-Rust ports of FaceFormer and CodeTalker, run from their converted official
+//!   checkpoints.
 
 pub mod animator;
 pub mod assets;
 pub mod audio;
 pub mod export;
+pub mod models;
 
 pub use animator::{
     AnimatorError, ParseError, Phone, PhoneSegment, Prosody, ProsodyError, Style, animate_phones,
