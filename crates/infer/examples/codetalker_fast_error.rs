@@ -15,7 +15,8 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use facetalk_core::Tensor;
-use facetalk_infer::models::audio::{normalize, read_wav_16k};
+use facetalk_infer::audio::load_audio_16k;
+use facetalk_infer::models::audio::normalize;
 use facetalk_infer::models::codetalker::CodeTalkerTrace;
 use facetalk_infer::models::{CodeTalkerMode, PeerModel, PeerNet, StyleSelection};
 
@@ -42,7 +43,9 @@ fn run() -> Result<(), String> {
     let PeerNet::CodeTalker(net) = model.net() else {
         return Err(format!("{dir} is not a CodeTalker model"));
     };
-    let clip = read_wav_16k(wav).map_err(|e| e.to_string())?;
+    let clip = load_audio_16k(wav.as_ref())
+        .map_err(|e| e.to_string())?
+        .samples;
     if clip.is_empty() {
         return Err(format!("{wav} has no samples"));
     }

@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use facetalk_core::Tensor;
-use facetalk_infer::models::audio::{normalize, read_wav_16k};
+use facetalk_infer::audio::load_audio_16k;
+use facetalk_infer::models::audio::normalize;
 use facetalk_infer::models::{CodeTalkerMode, PeerModel, PeerNet, StyleSelection};
 
 const HIDDEN_TOL: f32 = 1e-4;
@@ -193,7 +194,9 @@ fn decoder_input_checks(report: &mut Vec<String>, tag: &str, style_dir: &Path, i
 fn wav_input_matches_the_official_normalisation() {
     let clips = shared_fixtures().join("clips");
     for clip in CLIPS {
-        let samples = read_wav_16k(clips.join(format!("{clip}.wav"))).unwrap();
+        let samples = load_audio_16k(&clips.join(format!("{clip}.wav")))
+            .unwrap()
+            .samples;
         let want = npy_f32(&clips.join(format!("{clip}.input_values.npy")));
         assert_eq!(normalize(&samples), want.data(), "{clip}");
     }
@@ -244,7 +247,9 @@ fn faceformer_parity(name: &str) {
 /// The whole path from the WAV file through [`PeerModel::predict`] gives the official prediction.
 fn wav_prediction(report: &mut Vec<String>, name: &str, model: &PeerModel, mode: CodeTalkerMode) {
     let fixtures = shared_fixtures();
-    let samples = read_wav_16k(fixtures.join("clips/clip_1p5s.wav")).unwrap();
+    let samples = load_audio_16k(&fixtures.join("clips/clip_1p5s.wav"))
+        .unwrap()
+        .samples;
     let motion = model
         .predict(&samples, StyleSelection::Subject(1), mode)
         .unwrap();
@@ -394,7 +399,9 @@ fn codetalker_biwi_matches_official() {
 /// 40 s of speech (clip_3p0s repeated): 2000 CNN frames, so 1200 frames at 30 fps and 1000 at
 /// 25 fps, past the official code's 600-frame limit.
 fn long_input() -> Vec<f32> {
-    let clip = read_wav_16k(shared_fixtures().join("clips/clip_3p0s.wav")).unwrap();
+    let clip = load_audio_16k(&shared_fixtures().join("clips/clip_3p0s.wav"))
+        .unwrap()
+        .samples;
     let samples: Vec<f32> = clip.iter().cycle().take(2000 * 320 + 80).copied().collect();
     normalize(&samples)
 }
@@ -435,10 +442,9 @@ fn codetalker_fast_runs_past_600_frames() {
     }
 }
 
-/// Exact CodeTalker re-decodes the whole prefix at every frame: about 25 s for 1200 frames even at
-/// the fixture sizes, so this runs on request (`cargo test -- --ignored`).
+/// Exact CodeTalker re-decodes the whole prefix at every frame (quadratic in the length): about
+/// 25 s for 1200 frames even at the fixture sizes, the slowest test of the suite.
 #[test]
-#[ignore = "about 25 s: the exact stage-1 re-decode is quadratic in the length"]
 fn codetalker_exact_runs_past_600_frames() {
     let input = long_input();
     let model = PeerModel::load(model_dir("codetalker_vocaset")).unwrap();

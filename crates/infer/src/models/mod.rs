@@ -71,14 +71,6 @@ pub enum ModelError {
         /// Number of samples given.
         samples: usize,
     },
-    /// A WAV file could not be decoded or is not 16 kHz.
-    #[error("{}: {reason}", path.display())]
-    Wav {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong with it.
-        reason: String,
-    },
     /// A style selection names a subject the model was not trained on, or a mix weight outside
     /// [0, 1].
     #[error("invalid style: {0}")]
