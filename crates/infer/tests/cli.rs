@@ -50,10 +50,7 @@ fn glb_of_the_default_head_is_valid_and_animated() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("talk.glb");
     let wav = repo("assets/samples/hello.wav").display().to_string();
-    assert_ok(&animate_to(
-        &out,
-        &["--audio", &wav, "--style", "expressive"],
-    ));
+    assert_ok(&animate_to(&out, &[&wav, "--style", "expressive"]));
     let (errors, warnings, messages) = khronos_validate(&out);
     assert_eq!((errors, warnings), (0, 0), "{messages:#?}");
     let doc = gltf::Gltf::open(&out).unwrap();
@@ -249,10 +246,13 @@ fn bad_input_fails_cleanly_without_output() {
             "ARKit",
         ),
         (
-            vec![
-                "animate", "--phones", &good, "-o", &out_s, "--audio", &not_audio,
-            ],
+            vec!["animate", &not_audio, "--phones", &good, "-o", &out_s],
             "noise.wav",
+        ),
+        (vec!["animate", &not_audio, "-o", &out_s], "--phones"),
+        (
+            vec!["animate", "--model", "no_such_model", "-o", "out.npy"],
+            "SPEECH",
         ),
         (
             vec![
@@ -296,4 +296,50 @@ fn info_and_version() {
     assert!(text.contains("blendshapes (52)") && text.contains("jawOpen"));
     let version = facetalk(&["--version"]);
     assert!(String::from_utf8_lossy(&version.stdout).contains(env!("CARGO_PKG_VERSION")));
+}
+
+fn shared_peers() -> PathBuf {
+    std::env::var_os("FACETALK_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo("../shared"))
+        .join("fixtures/peers")
+}
+
+/// `facetalk animate SPEECH --model DIR` reproduces the official FaceFormer `predict`.
+#[test]
+fn converted_model_from_the_command_line_matches_the_official_prediction() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("motion.npy");
+    let clip = shared_peers().join("clips/clip_1p5s.wav");
+    let model = repo("tests/fixtures/peers/faceformer_vocaset");
+    let args = [
+        "animate",
+        clip.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "--style",
+        "1",
+        "-o",
+        out.to_str().unwrap(),
+    ];
+    assert_ok(&facetalk(&args));
+    let read = |path: &Path| -> (Vec<u64>, Vec<f32>) {
+        let file = npyz::NpyFile::new(std::fs::File::open(path).unwrap()).unwrap();
+        let shape = file.shape().to_vec();
+        (shape, file.into_vec().unwrap())
+    };
+    let (shape, got) = read(&out);
+    let (want_shape, want) =
+        read(&shared_peers().join("faceformer_vocaset/clip_1p5s/style1/prediction.npy"));
+    assert_eq!(shape, want_shape);
+    let worst = got
+        .iter()
+        .zip(&want)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst <= 1e-5, "max |cli - official| = {worst}");
+
+    let info = facetalk(&["info", "--model", model.to_str().unwrap()]);
+    assert_ok(&info);
+    assert!(String::from_utf8_lossy(&info.stdout).contains("FaceTalk_170904_00128_TA"));
 }

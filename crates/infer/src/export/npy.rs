@@ -22,6 +22,13 @@ pub fn vertices_npy(rig: &MorphRig, motion: &Motion) -> Result<Vec<u8>, MeshErro
     encode(&shape, positions.into_iter()).map_err(|e| MeshError(e.to_string()))
 }
 
+/// `T × V × 3` float32 positions given frame by frame (`positions` holds `T·V` points).
+pub fn positions_npy(positions: &[[f32; 3]], vertex_count: usize) -> std::io::Result<Vec<u8>> {
+    let frames = positions.len() / vertex_count.max(1);
+    let shape = [frames as u64, vertex_count as u64, 3];
+    encode(&shape, positions.iter().flatten().copied())
+}
+
 fn encode(shape: &[u64], values: impl Iterator<Item = f32>) -> std::io::Result<Vec<u8>> {
     let mut bytes = Vec::new();
     use npyz::WriterBuilder;

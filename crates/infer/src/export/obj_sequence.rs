@@ -9,8 +9,32 @@ use facetalk_core::{MorphRig, Motion};
 
 use super::ExportError;
 
-/// Writes `dir/frame_NNNNNN.obj` for every frame. `dir` must not exist, or be empty.
+/// Writes `dir/frame_NNNNNN.obj` for every frame of `rig` posed by `motion` (channels matched by
+/// name). `dir` must not exist, or be empty.
 pub fn write_obj_sequence(dir: &Path, rig: &MorphRig, motion: &Motion) -> Result<(), ExportError> {
+    let (frames, _) = motion.remap(&rig.target_names());
+    let triangles: Vec<[u32; 3]> = rig.mesh.triangles().collect();
+    let mut posed = Vec::new();
+    write_obj_frames(dir, frames.len(), motion.fps, &triangles, |t| {
+        rig.pose_into(&frames[t], &mut posed)
+            .map_err(|e| ExportError::Invalid {
+                path: dir.to_path_buf(),
+                detail: e.to_string(),
+            })?;
+        Ok(posed.clone())
+    })
+}
+
+/// Writes `dir/frame_NNNNNN.obj` for `frame_count` frames whose positions `frame(t)` gives, with
+/// the same `triangles` in every file (none: a point cloud, as for a template without faces).
+/// `dir` must not exist, or be empty.
+pub fn write_obj_frames(
+    dir: &Path,
+    frame_count: usize,
+    fps: f32,
+    triangles: &[[u32; 3]],
+    mut frame: impl FnMut(usize) -> Result<Vec<[f32; 3]>, ExportError>,
+) -> Result<(), ExportError> {
     let io = |path: &Path, source| ExportError::Io {
         path: path.to_path_buf(),
         cause: source,
@@ -32,22 +56,15 @@ pub fn write_obj_sequence(dir: &Path, rig: &MorphRig, motion: &Motion) -> Result
         .prefix(".facetalk-frames-")
         .tempdir_in(parent)
         .map_err(|e| io(parent, e))?;
-    let faces = face_lines(rig);
-    let (frames, _) = motion.remap(&rig.target_names());
-    let mut posed = Vec::new();
-    for (t, weights) in frames.iter().enumerate() {
-        rig.pose_into(weights, &mut posed)
-            .map_err(|e| ExportError::Invalid {
-                path: dir.to_path_buf(),
-                detail: e.to_string(),
-            })?;
-        let mut text = String::with_capacity(posed.len() * 32 + faces.len());
-        let _ = writeln!(
-            text,
-            "# facetalk frame {t} ({:.4} s)",
-            t as f32 / motion.fps
-        );
-        for p in &posed {
+    let mut faces = String::new();
+    for [a, b, c] in triangles {
+        let _ = writeln!(faces, "f {} {} {}", a + 1, b + 1, c + 1);
+    }
+    for t in 0..frame_count {
+        let positions = frame(t)?;
+        let mut text = String::with_capacity(positions.len() * 32 + faces.len());
+        let _ = writeln!(text, "# facetalk frame {t} ({:.4} s)", t as f32 / fps);
+        for p in &positions {
             let _ = writeln!(text, "v {:.6} {:.6} {:.6}", p[0], p[1], p[2]);
         }
         text.push_str(&faces);
@@ -62,13 +79,4 @@ pub fn write_obj_sequence(dir: &Path, rig: &MorphRig, motion: &Motion) -> Result
         let _ = std::fs::remove_dir_all(&staged);
         io(dir, e)
     })
-}
-
-/// The `f a b c` lines (1-based) of every triangle, shared by all frames.
-fn face_lines(rig: &MorphRig) -> String {
-    let mut faces = String::new();
-    for [a, b, c] in rig.mesh.triangles() {
-        let _ = writeln!(faces, "f {} {} {}", a + 1, b + 1, c + 1);
-    }
-    faces
 }
