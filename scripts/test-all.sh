@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Runs every test of the repository: formatting and lints, the Rust workspace's unit, parity and
 # integration tests (including the Khronos glTF validator on exported files).
-# Usage: scripts/test-all.sh   (from anywhere; needs cargo, node and npm)
+# Usage: scripts/test-all.sh   (from anywhere; needs cargo, node and npm, and for the Python tests
+# flite, espeak-ng, sox and training/requirements-test.txt in $PYTHON, default python3)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -16,3 +17,7 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 
 echo "== cargo test"
 cargo test --workspace --locked
+
+echo "== pytest training/tests (the corpus generator; drives target/debug/facetalk)"
+cargo build --locked -q -p facetalk-infer --bin facetalk
+"${PYTHON:-python3}" -m pytest -q training/tests
