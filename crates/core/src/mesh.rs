@@ -59,6 +59,31 @@ pub struct Mesh {
 }
 
 impl Mesh {
+    /// A single-material mesh from positions and triangle indices, with smooth normals computed
+    /// and the result validated.
+    pub fn from_triangles(
+        positions: Vec<[f32; 3]>,
+        indices: Vec<u32>,
+        material: Material,
+    ) -> Result<Self, MeshError> {
+        let mut mesh = Self {
+            positions,
+            normals: Vec::new(),
+            uvs: None,
+            colors: None,
+            submeshes: vec![Submesh {
+                material: 0,
+                indices,
+            }],
+            materials: vec![material],
+        };
+        // Normals need in-range indices: validate the indices before computing them.
+        mesh.normals = vec![[0.0, 0.0, 1.0]; mesh.positions.len()];
+        mesh.validate()?;
+        mesh.recompute_normals();
+        Ok(mesh)
+    }
+
     /// Number of vertices.
     pub fn vertex_count(&self) -> usize {
         self.positions.len()
@@ -157,19 +182,12 @@ mod tests {
     use super::*;
 
     fn quad() -> Mesh {
-        let mut mesh = Mesh {
-            positions: vec![[0., 0., 0.], [1., 0., 0.], [1., 1., 0.], [0., 1., 0.]],
-            normals: vec![],
-            uvs: None,
-            colors: None,
-            submeshes: vec![Submesh {
-                material: 0,
-                indices: vec![0, 1, 2, 0, 2, 3],
-            }],
-            materials: vec![Material::new("skin", [1.0; 4], 0.5)],
-        };
-        mesh.recompute_normals();
-        mesh
+        Mesh::from_triangles(
+            vec![[0., 0., 0.], [1., 0., 0.], [1., 1., 0.], [0., 1., 0.]],
+            vec![0, 1, 2, 0, 2, 3],
+            Material::new("skin", [1.0; 4], 0.5),
+        )
+        .unwrap()
     }
 
     #[test]
@@ -189,5 +207,11 @@ mod tests {
         let mut mesh = quad();
         mesh.submeshes[0].indices.pop();
         assert!(mesh.validate().is_err());
+        let bad = Mesh::from_triangles(
+            vec![[0.0; 3]],
+            vec![0, 0, 5],
+            Material::new("m", [1.0; 4], 0.5),
+        );
+        assert!(bad.is_err());
     }
 }

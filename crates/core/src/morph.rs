@@ -164,21 +164,15 @@ pub fn apply_vertex_offsets(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh::{Material, Submesh};
+    use crate::mesh::Material;
 
     fn rig() -> MorphRig {
-        let mut mesh = Mesh {
-            positions: vec![[0., 0., 0.], [1., 0., 0.], [0., 1., 0.]],
-            normals: vec![],
-            uvs: None,
-            colors: None,
-            submeshes: vec![Submesh {
-                material: 0,
-                indices: vec![0, 1, 2],
-            }],
-            materials: vec![Material::new("skin", [1.0; 4], 0.5)],
-        };
-        mesh.recompute_normals();
+        let mesh = Mesh::from_triangles(
+            vec![[0., 0., 0.], [1., 0., 0.], [0., 1., 0.]],
+            vec![0, 1, 2],
+            Material::new("skin", [1.0; 4], 0.5),
+        )
+        .unwrap();
         let up = MorphTarget::from_dense("up", &[[0., 0., 0.], [0., 0., 0.], [0., 0., 1.]], 0.0);
         let side =
             MorphTarget::from_dense("side", &[[1., 0., 0.], [0., 0., 0.], [1., 0., 0.]], 0.0);

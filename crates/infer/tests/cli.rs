@@ -6,7 +6,7 @@ use std::process::{Command, Output};
 
 use facetalk_core::gltf_export::animation_glb;
 use facetalk_core::import::load_gltf_rig;
-use facetalk_core::{Material, Mesh, MorphRig, MorphTarget, Motion, Submesh};
+use facetalk_core::{Material, Mesh, MorphRig, MorphTarget, Motion};
 
 #[path = "../../../tests/support/khronos.rs"]
 mod khronos;
@@ -104,20 +104,19 @@ fn json_csv_npy_and_obj_exports() {
     assert_eq!(first.lines().filter(|l| l.starts_with("v ")).count(), 5067);
 }
 
+/// A one-triangle mesh.
+fn triangle() -> Mesh {
+    Mesh::from_triangles(
+        vec![[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0]],
+        vec![0, 1, 2],
+        Material::new("skin", [0.8, 0.6, 0.5, 1.0], 0.5),
+    )
+    .unwrap()
+}
+
 /// A tiny avatar whose targets use other spellings, plus one that is not ARKit.
 fn write_avatar(path: &Path) {
-    let mut mesh = Mesh {
-        positions: vec![[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0]],
-        normals: vec![],
-        uvs: None,
-        colors: None,
-        submeshes: vec![Submesh {
-            material: 0,
-            indices: vec![0, 1, 2],
-        }],
-        materials: vec![Material::new("skin", [0.8, 0.6, 0.5, 1.0], 0.5)],
-    };
-    mesh.recompute_normals();
+    let mesh = triangle();
     let target = |name: &str, v: u32| MorphTarget {
         name: name.into(),
         indices: vec![v],
@@ -175,19 +174,7 @@ fn bad_input_fails_cleanly_without_output() {
     let not_glb = write("not_avatar.glb", b"hello");
     let no_targets = {
         let path = dir.path().join("static.glb");
-        let mut mesh = Mesh {
-            positions: vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
-            normals: vec![],
-            uvs: None,
-            colors: None,
-            submeshes: vec![Submesh {
-                material: 0,
-                indices: vec![0, 1, 2],
-            }],
-            materials: vec![Material::new("m", [1.0; 4], 0.5)],
-        };
-        mesh.recompute_normals();
-        let rig = MorphRig::new(mesh, vec![]).unwrap();
+        let rig = MorphRig::new(triangle(), vec![]).unwrap();
         std::fs::write(&path, animation_glb(&rig, None).unwrap()).unwrap();
         path.display().to_string()
     };
