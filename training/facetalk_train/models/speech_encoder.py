@@ -102,9 +102,10 @@ class FrameGather(nn.Module):
         start = c + self.right_frames - self.window_frames + 1
         return start[:, None] + torch.arange(self.window_frames, device=device)[None, :]
 
-    def forward(self, mel, num_frames: int):
+    def forward(self, mel, num_frames: int, offset: int = 0):
+        """``offset``: index in ``mel`` of absolute mel frame 0 (a crop's left context)."""
         b, m, n = mel.shape
-        idx = self.indices(num_frames, mel.device)
+        idx = self.indices(num_frames, mel.device) + offset
         pad_left = max(0, -int(idx.min())) if num_frames else 0
         pad_right = max(0, int(idx.max()) + 1 - m) if num_frames else 0
         padded = F.pad(mel, (0, 0, pad_left, pad_right))
@@ -135,9 +136,9 @@ class LogMelSpeechEncoder(nn.Module):
     def layer_bias(self, layer: int, t: int):
         return band_bias(t, t, self.slopes, self.layer_lookahead(layer), self.cfg.left_context)
 
-    def forward(self, mel, num_frames: int, frame_lengths=None, input_lengths=None):
+    def forward(self, mel, num_frames: int, frame_lengths=None, input_lengths=None, mel_offset: int = 0):
         """``mel [B, M, n_mels]`` (zeros past each utterance's end) → ``[B, T, d_model]``."""
-        x = F.gelu(self.input_proj(self.gather(mel, num_frames)))
+        x = F.gelu(self.input_proj(self.gather(mel, num_frames, mel_offset)))
         kp = key_padding_bias(frame_lengths, num_frames)
         for i, layer in enumerate(self.layers):
             bias = self.layer_bias(i, num_frames)[None]
@@ -351,7 +352,7 @@ class Wav2Vec2SpeechEncoder(nn.Module):
         h = F.interpolate(h, size=num_frames, mode="linear", align_corners=True)
         return self.encoder(self.feature_projection(h.transpose(1, 2)))[0]
 
-    def forward(self, audio, num_frames: int, frame_lengths=None, input_lengths=None):
+    def forward(self, audio, num_frames: int, frame_lengths=None, input_lengths=None, mel_offset: int = 0):
         """``audio [B, N]`` → ``[B, T, hidden]``; each item is encoded on its own length."""
         outs = []
         for b in range(audio.shape[0]):

@@ -152,7 +152,11 @@ class SpeechToMotion(nn.Module):
         kind = self.speech_encoder.input_kind
         inputs = batch[kind]
         a = self.speech_encoder(
-            inputs, num_frames, frame_lengths=batch.get("lengths"), input_lengths=batch.get(f"{kind}_lengths")
+            inputs,
+            num_frames,
+            frame_lengths=batch.get("lengths"),
+            input_lengths=batch.get(f"{kind}_lengths"),
+            mel_offset=batch.get("mel_offset", 0),
         )
         return self.audio_feature_map(a)
 

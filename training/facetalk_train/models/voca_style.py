@@ -53,8 +53,8 @@ class VocaStyle(nn.Module):
         self.output_proj = nn.Linear(cfg.hidden, cfg.motion_dim)
         self.dropout = nn.Dropout(cfg.dropout)
 
-    def predict(self, mel, num_frames: int, style_ids):
-        x = F.gelu(self.layers[0](self.gather(mel, num_frames)))
+    def predict(self, mel, num_frames: int, style_ids, mel_offset: int = 0):
+        x = F.gelu(self.layers[0](self.gather(mel, num_frames, mel_offset)))
         x = self.dropout(x + self.style_embedding(style_ids)[:, None, :])
         x = self.dropout(F.gelu(self.layers[1](x)))
         return self.output_proj(x)
@@ -63,7 +63,7 @@ class VocaStyle(nn.Module):
         motion = batch["motion"]
         t = motion.shape[1]
         mask = length_mask(batch.get("lengths"), t)
-        pred = self.predict(batch["mel"], t, batch["style"])
+        pred = self.predict(batch["mel"], t, batch["style"], batch.get("mel_offset", 0))
         l_pos = masked_mse(pred, motion, mask)
         vel_mask = None if mask is None else mask[:, 1:] & mask[:, :-1]
         l_vel = masked_mse(pred[:, 1:] - pred[:, :-1], motion[:, 1:] - motion[:, :-1], vel_mask)
@@ -73,4 +73,4 @@ class VocaStyle(nn.Module):
     def generate(self, batch, num_frames: int | None = None, record: bool = False):
         if num_frames is None:
             num_frames = int(batch["num_frames"])
-        return {"motion": self.predict(batch["mel"], num_frames, batch["style"])}
+        return {"motion": self.predict(batch["mel"], num_frames, batch["style"], batch.get("mel_offset", 0))}

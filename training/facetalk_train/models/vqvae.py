@@ -271,7 +271,10 @@ class VQVAE(nn.Module):
         return idx.reshape(motion.shape[0], motion.shape[1], -1), self.quantizer.lookup(idx)
 
     def forward(self, motion, lengths=None):
-        """Returns ``(reconstruction [B, T, D], stats)``; ``stats["loss"]`` is eq. 3."""
+        """``motion [B, T, D]`` (or a batch dict with ``motion`` and ``lengths``) → ``(reconstruction
+        [B, T, D], stats)``; ``stats["loss"]`` is eq. 3."""
+        if isinstance(motion, dict):
+            motion, lengths = motion["motion"], motion.get("lengths")
         b, t, _ = motion.shape
         z = self.encoder(motion, lengths)
         zq, idx, stats = self.quantizer(z, self.code_mask(lengths, t))
