@@ -33,7 +33,8 @@ JAW, CLOSE, PRESS_L, PRESS_R, FUNNEL, PUCKER, STRETCH_L, STRETCH_R, BLINK_L, BLI
 
 def class_poses() -> np.ndarray:
     p = np.zeros((N_CLASSES, 52), dtype=np.float32)
-    p[1, [CLOSE, PRESS_L, PRESS_R]] = 0.8  # bilabial: lips shut
+    p[1, CLOSE] = 1.0  # bilabial: lips shut
+    p[1, [PRESS_L, PRESS_R]] = 0.8
     p[2, JAW] = 0.7  # open vowel
     p[3, [FUNNEL, PUCKER]] = 0.6
     p[3, JAW] = 0.3
@@ -46,14 +47,14 @@ def class_poses() -> np.ndarray:
 
 def make_rig(n_vertices: int = 60, seed: int = 0):
     """A random linear rig: ``neutral [V, 3]`` (metres), ``deltas [52, V, 3]``, regions. Lip vertices
-    0..11 (upper 0..5, lower 6..11, 1 cm apart at rest, closed by mouthClose), upper face 40..59."""
+    0..11 (upper 0..5, lower 6..11, 1 cm apart at rest, shut by mouthClose), upper face 40..59."""
     rng = np.random.default_rng(seed)
     neutral = rng.normal(0, 0.05, (n_vertices, 3)).astype(np.float32)
     neutral[6:12] = neutral[0:6] - np.array([0, 0.01, 0], dtype=np.float32)
     deltas = rng.normal(0, 0.002, (52, n_vertices, 3)).astype(np.float32)
     deltas[:, 0:12] *= 0.1
-    deltas[CLOSE, 0:6] = [0, -0.005, 0]
-    deltas[CLOSE, 6:12] = [0, 0.005, 0]
+    deltas[CLOSE, 0:6] = [0, -0.0075, 0]  # mouthClose ≥ 0.67 shuts the 1 cm gap
+    deltas[CLOSE, 6:12] = [0, 0.0075, 0]
     deltas[JAW, 6:12] = [0, -0.015, 0.002]
     regions = {"lips": list(range(12)), "lip_upper": list(range(6)), "lip_lower": list(range(6, 12)),
                "upper_face": list(range(40, n_vertices))}

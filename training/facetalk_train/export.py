@@ -1,0 +1,175 @@
+"""Export for the Rust runtime: ``model.safetensors`` + ``model.json``, byte-for-byte deterministic.
+
+``model.safetensors``: float32, contiguous, tensor names = the model's ``state_dict`` keys (sorted
+by the format), minus what inference never reads: the stage-1 encoder (``prior.encoder.*``) and the
+codebook usage statistics (``prior.quantizer.usage``). Metadata: ``{"format": "pt"}`` only (the
+format writes its metadata map in hash order, so a second entry would make the bytes vary).
+
+``model.json`` (sorted keys, 2-space indent, trailing newline)::
+
+    format            "facetalk-model", format_version 1
+    system            two_stage | no_codebook | voca_style | vqvae (a stage-1 prior on its own)
+    fps               motion frames per second
+    motion_space      arkit52 | vertices
+    motion_dim        52 or V·3
+    motion_scale      model units per data unit (divide the output by it)
+    blendshape_names  the 52 ARKit names in output order (arkit52), else null
+    vertex_count      V (vertices), else null
+    styles            style names; row i of style_embedding.weight is styles[i]
+    frontend          the front end (features.FrontEndConfig; type log_mel or wav2vec2)
+    lookahead         {encoder_frames, gather_right_frames, total_ms}: audio needed past a frame
+    architecture      the model config (Stage2Config / VocaStyleConfig / VQVAEConfig fields),
+                      with the speech encoder under "encoder" and the stage-1 prior under "prior"
+    tensors           {file, sha256, count}
+    training          {data_hash, seed, steps}
+
+Usage: ``python -m facetalk_train.export CHECKPOINT OUT_DIR`` (a stage-2 or stage-1 checkpoint).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from .arkit import ARKIT_NAMES
+from .features import FrontEndConfig
+from .models import VQVAE, VQVAEConfig, build_model
+
+FORMAT = "facetalk-model"
+FORMAT_VERSION = 1
+EXCLUDED_PREFIXES = ("prior.encoder.",)
+EXCLUDED_KEYS = ("prior.quantizer.usage", "quantizer.usage")
+
+
+def export_tensors(model: torch.nn.Module, keep_prior_encoder: bool = False) -> dict:
+    out = {}
+    for key, value in model.state_dict().items():
+        if key in EXCLUDED_KEYS or (not keep_prior_encoder and key.startswith(EXCLUDED_PREFIXES)):
+            continue
+        out[key] = value.detach().to(torch.float32).contiguous().cpu().clone()
+    return out
+
+
+def lookahead_info(architecture: dict) -> dict:
+    enc = architecture.get("encoder") or {}
+    system = architecture.get("system")
+    if system == "voca_style":
+        right = architecture["right_frames"]
+        return {"encoder_frames": 0, "gather_right_frames": right, "total_ms": 10.0 * right + 25.0}
+    if enc.get("type", "log_mel") == "log_mel" and system != "vqvae":
+        frames, right = enc.get("lookahead_frames", 1), enc.get("right_frames", 2)
+        total = None if frames is None else 10.0 * right + 25.0 + 1000.0 * frames / architecture["fps"]
+        return {"encoder_frames": frames, "gather_right_frames": right, "total_ms": total}
+    return {"encoder_frames": None, "gather_right_frames": None, "total_ms": None}
+
+
+def build_config(model, cfg: dict, styles: list, data_hash: str | None, steps: int | None) -> dict:
+    data = cfg.get("data", {})
+    arch = model.cfg.to_dict() if hasattr(model, "cfg") else {}
+    if isinstance(model, VQVAE):
+        arch["system"] = "vqvae"
+        arch.setdefault("fps", data.get("fps", 30))
+    space = data.get("motion_space", "arkit52")
+    motion_dim = arch["motion_dim"]
+    enc = arch.get("encoder") or {}
+    if enc.get("type") == "wav2vec2":
+        frontend = {"type": "wav2vec2", "sample_rate": 16000, "do_normalize": enc.get("do_normalize", True),
+                    "normalize_eps": enc.get("normalize_eps", 1e-7)}
+    else:
+        frontend = FrontEndConfig(**data.get("frontend", {})).to_dict()
+    return {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "system": arch.get("system"),
+        "fps": arch.get("fps", data.get("fps", 30)),
+        "motion_space": space,
+        "motion_dim": motion_dim,
+        "motion_scale": data.get("motion_scale", 1.0),
+        "blendshape_names": list(ARKIT_NAMES) if space == "arkit52" else None,
+        "vertex_count": motion_dim // 3 if space == "vertices" else None,
+        "styles": list(styles),
+        "frontend": frontend,
+        "lookahead": lookahead_info(arch),
+        "architecture": arch,
+        "training": {"data_hash": data_hash, "seed": cfg.get("seed"), "steps": steps},
+    }
+
+
+def dumps(obj) -> str:
+    return json.dumps(obj, sort_keys=True, indent=2, ensure_ascii=False) + "\n"
+
+
+def export(model, cfg: dict, out_dir, styles: list, data_hash: str | None = None, steps: int | None = None,
+           keep_prior_encoder: bool = False) -> Path:
+    """Writes ``model.safetensors`` and ``model.json`` to ``out_dir``."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tensors = export_tensors(model, keep_prior_encoder)
+    weights = out_dir / "model.safetensors"
+    # one metadata entry only: safetensors writes its metadata map in hash order
+    save_file(tensors, weights, metadata={"format": "pt"})
+    config = build_config(model, cfg, styles, data_hash, steps)
+    config["tensors"] = {
+        "file": weights.name,
+        "sha256": hashlib.sha256(weights.read_bytes()).hexdigest(),
+        "count": len(tensors),
+    }
+    (out_dir / "model.json").write_text(dumps(config))
+    return out_dir
+
+
+def export_checkpoint(checkpoint, out_dir, keep_prior_encoder: bool = False) -> Path:
+    state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    cfg = state["config"]
+    mc = state["model_config"]
+    if "system" not in mc:  # a stage-1 checkpoint
+        model = VQVAE(VQVAEConfig(**mc))
+    else:
+        prior = VQVAE(VQVAEConfig(**mc["prior"])) if mc["system"] == "two_stage" else None
+        model = build_model(mc, prior)
+    model.load_state_dict(state["model"])
+    model.eval()
+    return export(model, cfg, out_dir, state.get("styles", []), state.get("data_hash"), state.get("step"),
+                  keep_prior_encoder)
+
+
+def load_exported(directory):
+    """(model in eval mode, config) from an exported directory; checks the tensor hash."""
+    directory = Path(directory)
+    config = json.loads((directory / "model.json").read_text())
+    weights = directory / config["tensors"]["file"]
+    digest = hashlib.sha256(weights.read_bytes()).hexdigest()
+    if digest != config["tensors"]["sha256"]:
+        raise ValueError(f"{weights}: sha256 {digest} does not match model.json")
+    arch = dict(config["architecture"])
+    if arch.get("system") == "vqvae":
+        arch.pop("system")
+        arch.pop("fps", None)
+        model = VQVAE(VQVAEConfig(**arch))
+    else:
+        prior = VQVAE(VQVAEConfig(**arch["prior"])) if arch["system"] == "two_stage" else None
+        model = build_model(arch, prior)
+    missing, unexpected = model.load_state_dict(load_file(weights), strict=False)
+    allowed = [k for k in missing if k in EXCLUDED_KEYS or k.startswith(EXCLUDED_PREFIXES)]
+    if unexpected or len(allowed) != len(missing):
+        raise ValueError(f"tensors do not fit: missing {sorted(set(missing) - set(allowed))}, unexpected {unexpected}")
+    model.eval()
+    return model, config
+
+
+def main():
+    parser = argparse.ArgumentParser(description="Export a checkpoint for the Rust runtime.")
+    parser.add_argument("checkpoint")
+    parser.add_argument("out_dir")
+    parser.add_argument("--keep-prior-encoder", action="store_true", help="also export prior.encoder.*")
+    args = parser.parse_args()
+    print(export_checkpoint(args.checkpoint, args.out_dir, args.keep_prior_encoder))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,29 @@
+"""Audio → motion with a trained or exported model (the reference the Rust runtime must match)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from . import features as fe
+
+
+def model_inputs(samples, config: dict, style: int = 0) -> dict:
+    """The batch (of one) that ``model.generate`` reads for 16 kHz ``samples``, per the exported
+    ``config``: normalised log-mel (or raw samples for wav2vec2), style, ``num_frames = N·fps // 16000``."""
+    x = torch.as_tensor(np.asarray(samples, dtype=np.float32))
+    batch = {"style": torch.tensor([style]), "num_frames": fe.num_motion_frames(x.numel(), config["fps"])}
+    if config["frontend"]["type"] == "wav2vec2":
+        batch["audio"] = x[None]
+    else:
+        batch["mel"] = fe.features(x, fe.FrontEndConfig(**config["frontend"]))[None]
+    return batch
+
+
+@torch.no_grad()
+def animate(model, config: dict, samples, style: int = 0, record: bool = False):
+    """Motion ``[T, D]`` in data units (ARKit weights, or vertex offsets from the template)."""
+    batch = model_inputs(samples, config, style)
+    out = model.generate(batch, batch["num_frames"], record=record)
+    motion = out["motion"][0].numpy() / config.get("motion_scale", 1.0)
+    return (motion, out, batch) if record else motion

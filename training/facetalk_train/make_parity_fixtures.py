@@ -1,0 +1,189 @@
+"""Writes the PyTorch fixtures of the Rust model parity tests to ``tests/fixtures/model/<case>/``.
+
+Each case is a tiny random configuration exported exactly as a trained model would be
+(``model.safetensors`` + ``model.json``, see ``export.py``), plus
+
+- ``io.safetensors`` (float32): ``audio [N]`` (16 kHz input), the front end (``window [400]``,
+  ``mel_filters [80, 201]``, ``logmel [M, 80]`` before normalisation, ``features [M, 80]`` after),
+  ``encoder_output [T, d_enc]`` (speech encoder), ``audio_features [T, d]`` (after
+  ``audio_feature_map``), per step ``decoder_input [T, d]`` (the fed-back token
+  ``motion_map(m_{t−1}) + style``, before PPE), ``decoder_input_ppe [T, d]`` (after PPE),
+  ``decoder_output [T, d]`` (after the final norm), and for ``two_stage`` ``code_features
+  [T, fq·zdim]`` (``feat_map``), ``code_indices [T, fq]`` (as floats), ``code_margins [T, fq]``
+  (distance to the second-nearest code minus the nearest), and ``motion [T, D]`` (the output);
+  wav2vec2 cases add ``cnn_features [S, C]`` and ``normalized_audio [N]``;
+- ``io.json``: style index, frame counts, code indices as integers, the tolerances to test with.
+
+Cases: ``tiny_two_stage`` (log-mel, utterance normalisation, look-ahead 1, decoder window),
+``tiny_causal_no_codebook`` (causal normalisation, 3 heads (non-power-of-two slopes), look-ahead 2,
+bounded left context, alignment window ±1, decoder self-attention window), ``tiny_wav2vec_two_stage``
+(wav2vec 2.0 encoder in the HF layout). Deterministic: ``python -m facetalk_train.make_parity_fixtures``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import torch
+from safetensors.torch import save_file
+
+from . import features as fe
+from .export import dumps, export
+from .models import VQVAE, VQVAEConfig, build_model
+
+ROOT = Path(__file__).resolve().parents[2]
+OUT = ROOT / "tests" / "fixtures" / "model"
+
+PRIOR = dict(motion_dim=52, hidden=32, encoder_layers=1, decoder_layers=2, n_heads=2, d_ff=48, conv_kernel=5,
+             face_quan_num=2, zquant_dim=8, codebook_size=32, decoder_window=8, dropout=0.0)
+
+CASES = {
+    "tiny_two_stage": dict(
+        system="two_stage", n_styles=3, d_model=32, n_layers=2, n_heads=4, d_ff=48, dropout=0.0,
+        encoder=dict(type="log_mel", window_frames=8, right_frames=2, d_model=24, n_layers=2, n_heads=2, d_ff=40,
+                     lookahead_frames=1, left_context=150, dropout=0.0),
+        frontend=dict(normalization="utterance"), style=1, seconds=1.5,
+    ),
+    "tiny_causal_no_codebook": dict(
+        system="no_codebook", n_styles=2, d_model=24, n_layers=2, n_heads=3, d_ff=40, dropout=0.0,
+        self_attn_window=20, align_left=1, align_right=1,
+        encoder=dict(type="log_mel", window_frames=6, right_frames=1, d_model=24, n_layers=3, n_heads=3, d_ff=32,
+                     lookahead_frames=2, left_context=10, dropout=0.0),
+        frontend=dict(normalization="causal", prior_frames=50.0), style=0, seconds=1.2,
+    ),
+    "tiny_wav2vec_two_stage": dict(
+        system="two_stage", n_styles=2, d_model=32, n_layers=1, n_heads=4, d_ff=48, dropout=0.0,
+        encoder=dict(type="wav2vec2", conv_dim=[16] * 7, hidden_size=24, num_hidden_layers=2, num_attention_heads=2,
+                     intermediate_size=40, num_conv_pos_embeddings=8, num_conv_pos_embedding_groups=4,
+                     hidden_dropout=0.0),
+        frontend=None, style=1, seconds=1.0,
+    ),
+}
+
+
+def test_audio(seconds: float, seed: int) -> torch.Tensor:
+    """A deterministic 16 kHz test signal: a chirp, two tones, bursts of noise and a silent gap."""
+    g = torch.Generator().manual_seed(seed)
+    n = int(seconds * fe.SAMPLE_RATE)
+    t = torch.arange(n, dtype=torch.float64) / fe.SAMPLE_RATE
+    x = 0.3 * torch.sin(2 * math.pi * (150 * t + 400 * t * t))
+    x += 0.1 * torch.sin(2 * math.pi * 1200 * t) * (t > 0.4)
+    x += 0.05 * torch.randn(n, generator=g, dtype=torch.float64) * ((t * 5) % 1 < 0.3)
+    x[(t > 0.25) & (t < 0.35)] = 0.0
+    return x.to(torch.float32)
+
+
+def randomise(model: torch.nn.Module, g: torch.Generator):
+    """Perturbs LayerNorm/GroupNorm affine parameters and biases so every tensor matters."""
+    with torch.no_grad():
+        for name, p in model.named_parameters():
+            if name.endswith("norm.weight") or ".layer_norm.weight" in name:
+                p.copy_(1.0 + 0.2 * torch.randn(p.shape, generator=g))
+            elif name.endswith(".bias"):
+                p.copy_(0.1 * torch.randn(p.shape, generator=g))
+
+
+def code_margins(features: torch.Tensor, codebook: torch.Tensor) -> torch.Tensor:
+    z = features.reshape(-1, codebook.shape[1]).double()
+    d = torch.cdist(z, codebook.double()).square()
+    top = d.topk(2, dim=1, largest=False).values
+    return (top[:, 1] - top[:, 0]).float()
+
+
+def build_case(name: str, spec: dict, seed: int):
+    spec = dict(spec)
+    frontend_cfg = spec.pop("frontend")
+    style = spec.pop("style")
+    seconds = spec.pop("seconds")
+    torch.manual_seed(seed)
+    g = torch.Generator().manual_seed(seed)
+    prior = VQVAE(VQVAEConfig(**PRIOR)) if spec["system"] == "two_stage" else None
+    model = build_model(dict(spec, motion_dim=52, fps=30), prior)
+    randomise(model, g)
+    model.eval()
+    fcfg = fe.FrontEndConfig(**(frontend_cfg or {}))
+    if fcfg.normalization == "causal":
+        fcfg.prior_mean = (-8.0 + torch.randn(fcfg.n_mels, generator=g, dtype=torch.float64)).tolist()
+        fcfg.prior_var = (4.0 + torch.rand(fcfg.n_mels, generator=g, dtype=torch.float64)).tolist()
+    audio = test_audio(seconds, seed)
+    kind = model.speech_encoder.input_kind
+    t = fe.num_motion_frames(audio.numel(), 30)
+    batch = {"style": torch.tensor([style])}
+    io = {"audio": audio}
+    if kind == "mel":
+        io["window"] = fe.hann_window().float()
+        io["mel_filters"] = fe.mel_filterbank(fcfg).float()
+        logmel = fe.log_mel(audio, fcfg)
+        io["logmel"] = logmel.float()
+        io["features"] = fe.normalize(logmel, fcfg).float()
+        batch["mel"] = io["features"][None]
+    else:
+        batch["audio"] = audio[None]
+        x = audio[None]
+        io["normalized_audio"] = ((x - x.mean()) / torch.sqrt(x.var(unbiased=False) + 1e-7))[0]
+        io["cnn_features"] = model.speech_encoder.feature_extractor(io["normalized_audio"][None])[0].t().contiguous()
+    if prior is not None:
+        # A codebook on the scale of the decoder's code features, so that many codes are used.
+        with torch.no_grad():
+            feats = model.generate(batch, t, record=True)["features"].reshape(-1, PRIOR["zquant_dim"])
+            scale = feats.std(0, keepdim=True)
+            mean = feats.mean(0, keepdim=True)
+            prior.quantizer.codebook.copy_(mean + scale * torch.randn(prior.quantizer.codebook.shape, generator=g))
+    out = model.generate(batch, t, record=True)
+    with torch.no_grad():
+        io["encoder_output"] = model.speech_encoder(batch[kind], t)[0]
+    io["audio_features"] = out["audio_features"][0]
+    io["decoder_input"] = out["decoder_input"][0]
+    io["decoder_input_ppe"] = out["decoder_input"][0] + model.ppe(t)
+    io["decoder_output"] = out["decoder_output"][0]
+    io["motion"] = out["motion"][0]
+    meta = {"case": name, "style": style, "num_samples": audio.numel(), "num_frames": t,
+            "tolerance": {"features": 1e-4, "activations": 1e-4, "motion": 1e-4}}
+    if kind == "mel":
+        meta["num_feature_frames"] = int(io["features"].shape[0])
+    if prior is not None:
+        io["code_features"] = out["features"][0]
+        io["code_indices"] = out["codes"][0].float()
+        margins = code_margins(out["features"][0], prior.quantizer.codebook).reshape(t, -1)
+        io["code_margins"] = margins
+        meta["code_indices"] = out["codes"][0].tolist()
+        meta["distinct_codes"] = int(out["codes"].unique().numel())
+        meta["min_code_margin"] = float(margins.min())
+    return model, fcfg, io, meta
+
+
+def write_case(name: str, spec: dict, out_root: Path, seed: int) -> Path:
+    for attempt in range(20):
+        model, fcfg, io, meta = build_case(name, spec, seed + attempt)
+        if "min_code_margin" not in meta or (meta["min_code_margin"] > 1e-3 and meta["distinct_codes"] >= 6):
+            break
+    else:
+        raise RuntimeError(f"{name}: no seed gave well-separated codes")
+    meta["seed"] = seed + attempt
+    directory = out_root / name
+    cfg = {"seed": meta["seed"], "data": {"motion_space": "arkit52", "fps": 30, "frontend": fcfg.to_dict()}}
+    styles = [f"style{i}" for i in range(model.cfg.n_styles)]
+    export(model, cfg, directory, styles, data_hash=None, steps=0)
+    tensors = {k: v.detach().float().contiguous() for k, v in io.items()}
+    save_file(tensors, directory / "io.safetensors", metadata={"format": "pt"})
+    (directory / "io.json").write_text(dumps(meta))
+    return directory
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(OUT))
+    parser.add_argument("--seed", type=int, default=20261214)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    for name, spec in CASES.items():
+        d = write_case(name, spec, Path(args.out), args.seed)
+        size = sum(p.stat().st_size for p in d.iterdir())
+        print(f"{d}: {size / 1024:.0f} KiB")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,51 @@
+"""Shared fixtures: a tiny synthetic corpus (both layouts) and tiny model configs."""
+
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+TRAINING = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(TRAINING))
+
+torch.set_num_threads(1)
+
+from facetalk_train.synthetic import make_corpus  # noqa: E402
+
+TINY_PRIOR = dict(hidden=32, encoder_layers=1, decoder_layers=2, n_heads=2, d_ff=64, face_quan_num=2,
+                  zquant_dim=8, codebook_size=32, decoder_window=12, dropout=0.0)
+TINY_ENCODER = dict(type="log_mel", d_model=32, n_layers=2, n_heads=2, d_ff=64, lookahead_frames=1,
+                    left_context=40, dropout=0.0)
+TINY_STAGE2 = dict(d_model=32, n_layers=2, n_heads=4, d_ff=64, dropout=0.0, encoder=TINY_ENCODER)
+
+
+@pytest.fixture(scope="session")
+def corpus_dir(tmp_path_factory):
+    return make_corpus(tmp_path_factory.mktemp("corpus") / "facetalk", n_speakers=3, n_sentences=8, seconds=2.0)
+
+
+@pytest.fixture(scope="session")
+def vocaset_dir(tmp_path_factory):
+    return make_corpus(tmp_path_factory.mktemp("corpus") / "vocaset", n_speakers=3, n_sentences=2, seconds=1.0,
+                       layout="vocaset")
+
+
+@pytest.fixture(scope="session")
+def trained(tmp_path_factory, corpus_dir):
+    """Stage 1 and the three stage-2 systems trained for a few steps on the synthetic corpus."""
+    from facetalk_train import train_stage1, train_stage2
+
+    out = tmp_path_factory.mktemp("runs")
+    train = {"batch_size": 4, "lr": 3e-3, "max_steps": 80, "log_every": 10, "restart_every": 20}
+    s1 = {"seed": 0, "out_dir": str(out / "s1"), "data": {"root": str(corpus_dir), "crop_frames": 30},
+          "model": TINY_PRIOR, "train": train}
+    train_stage1.main(s1)
+    runs = {"stage1": out / "s1"}
+    for system in ("two_stage", "no_codebook", "voca_style"):
+        model = dict(TINY_STAGE2, system=system) if system != "voca_style" else {"system": system, "hidden": 64, "dropout": 0.0}
+        cfg = {"seed": 0, "out_dir": str(out / system), "data": {"root": str(corpus_dir), "crop_frames": 30},
+               "stage1_checkpoint": str(out / "s1" / "checkpoint.pt"), "model": model, "train": dict(train, max_steps=60)}
+        train_stage2.main(cfg)
+        runs[system] = out / system
+    return runs

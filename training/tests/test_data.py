@@ -1,0 +1,97 @@
+import json
+import pickle
+
+import numpy as np
+import torch
+
+from facetalk_train.arkit import ARKIT_NAMES
+from facetalk_train.data import Corpus, DataConfig, MotionDataset, collate, crop_alignment, read_wav, resample, write_wav
+from facetalk_train.models.speech_encoder import FrameGather
+
+
+def test_facetalk_layout_splits_from_files_and_manifest(corpus_dir, tmp_path):
+    c = Corpus(DataConfig(root=str(corpus_dir)))
+    assert {s: len(c.split(s)) for s in ("train", "val", "test", "test_voices")} == {
+        "train": 12, "val": 2, "test": 2, "test_voices": 8}
+    assert c.styles == ["style0", "style1"]
+    # without split files the manifest's "split" field gives the same sets
+    c2 = Corpus(DataConfig(root=str(corpus_dir), splits_dir="no-such-dir"))
+    assert [u.id for u in c2.split("test_voices")] == [u.id for u in c.split("test_voices")]
+    m = c.load_motion(c.split("train")[0].id)
+    assert m.dtype == np.float32 and m.shape[1] == 52
+
+
+def test_blendshape_columns_are_mapped_by_name(corpus_dir, tmp_path):
+    root = tmp_path / "shuffled"
+    (root / "motion").mkdir(parents=True)
+    (root / "wav").mkdir()
+    c = Corpus(DataConfig(root=str(corpus_dir)))
+    uid = c.utterances[0].id
+    ref = c.load_motion(uid)
+    perm = np.random.default_rng(0).permutation(52)
+    np.save(root / "motion" / f"{uid}.npy", ref[:, perm])
+    (root / "names.json").write_text(json.dumps([ARKIT_NAMES[i][0].upper() + ARKIT_NAMES[i][1:] for i in perm]))
+    (root / "wav" / f"{uid}.wav").write_bytes(c.wav_path(uid).read_bytes())
+    c3 = Corpus(DataConfig(root=str(root), blendshape_names_file="names.json", manifest="none"))
+    assert np.array_equal(c3.load_motion(uid), ref)
+
+
+def test_vocaset_layout(vocaset_dir):
+    cfg = DataConfig(root=str(vocaset_dir), layout="vocaset", motion_space="vertices")
+    c = Corpus(cfg)
+    assert cfg.source_fps == 60 and cfg.style_key == "speaker"
+    train, test = c.split("train"), c.split("test")
+    assert len(train) == 2 and len(test) == 2 and len(c.split("val")) == 2
+    assert all(u.speaker == "FaceTalk_170809_00138_TA" for u in test)
+    assert c.styles == ["FaceTalk_170728_03272_TA"]
+    u = train[0]
+    raw = np.load(c.vertices_path(u.id))
+    with open(vocaset_dir / "templates.pkl", "rb") as f:
+        templates = pickle.load(f)
+    m = c.load_motion(u.id)
+    assert m.shape == ((raw.shape[0] + 1) // 2, raw.shape[1])  # 60 → 30 fps
+    assert np.allclose(m, raw[::2] - templates[u.speaker].reshape(1, -1), atol=1e-7)
+    audio = c.load_audio(u.id)
+    x, rate = read_wav(c.wav_path(u.id))
+    assert rate == 22050 and abs(len(audio) - len(x) * 16000 / 22050) < 1
+    ds = MotionDataset(c, "train")
+    item = ds[0]
+    assert item["mel"].shape[1] == 80 and item["motion"].shape[1] == raw.shape[1]
+
+
+def test_wav_roundtrip_and_resampler(tmp_path):
+    t = np.arange(22050) / 22050
+    x = 0.5 * np.sin(2 * np.pi * 440 * t)
+    write_wav(tmp_path / "a.wav", x, 22050)
+    y, rate = read_wav(tmp_path / "a.wav")
+    assert rate == 22050 and np.abs(y - x).max() < 1e-4
+    z = resample(y, 22050, 16000)
+    ref = 0.5 * np.sin(2 * np.pi * 440 * np.arange(len(z)) / 16000)
+    assert np.abs(z - ref)[200:-200].max() < 5e-3
+
+
+def test_crop_keeps_the_alignment(corpus_dir):
+    c = Corpus(DataConfig(root=str(corpus_dir), crop_frames=21))
+    ds = MotionDataset(c, "train", train=True)
+    full = ds.load(0)
+    start = 3 * crop_alignment(30)
+    crop = ds.crop(full, start, 21)
+    g = FrameGather(8, 2, 30)
+    whole = g(full["mel"][None], start + 21)[0, start:]
+    part = g(crop["mel"][None], 21, offset=crop["mel_offset"])[0]
+    assert torch.equal(whole, part)
+    assert torch.equal(crop["motion"], full["motion"][start : start + 21])
+
+
+def test_collate_pads_and_training_crops_are_deterministic(corpus_dir):
+    c = Corpus(DataConfig(root=str(corpus_dir), crop_frames=30))
+    a, b = MotionDataset(c, "train", train=True, seed=5), MotionDataset(c, "train", train=True, seed=5)
+    assert torch.equal(a[1]["motion"], b[1]["motion"])
+    batch = collate([a[0], a[1]])
+    assert batch["motion"].shape == (2, 30, 52) and batch["mel_offset"] == 24
+    ev = MotionDataset(c, "val")
+    batch = collate([ev[0], ev[1]])
+    t0, t1 = (int(x) for x in batch["lengths"])
+    assert batch["motion"].shape[1] == max(t0, t1)
+    short = 0 if t0 < t1 else 1
+    assert (batch["motion"][short, min(t0, t1):] == 0).all()

@@ -1,0 +1,46 @@
+import json
+
+import torch
+
+from conftest import TINY_PRIOR
+from facetalk_train import train_stage1
+
+
+def losses(run_dir, key="loss"):
+    rows = [json.loads(l) for l in (run_dir / "log.jsonl").read_text().splitlines()]
+    return [r[key] for r in rows if key in r and "step" in r and not any(k.startswith("val_") for k in r)]
+
+
+def test_stage1_loss_falls(trained):
+    rec = losses(trained["stage1"], "rec_loss")
+    assert rec[-1] < 0.5 * rec[0], rec
+    rows = [json.loads(l) for l in (trained["stage1"] / "log.jsonl").read_text().splitlines()]
+    assert any("perplexity" in r for r in rows) and any("restarted_codes" in r for r in rows)
+
+
+def test_stage2_losses_fall(trained):
+    for system in ("two_stage", "no_codebook", "voca_style"):
+        loss = losses(trained[system])
+        assert loss[-1] < 0.7 * loss[0], (system, loss)
+    assert "reg_loss" in json.loads((trained["two_stage"] / "log.jsonl").read_text().splitlines()[0])
+
+
+def test_stage2_prior_stays_frozen(trained):
+    s1 = torch.load(trained["stage1"] / "checkpoint.pt", weights_only=False)["model"]
+    s2 = torch.load(trained["two_stage"] / "checkpoint.pt", weights_only=False)["model"]
+    for k, v in s1.items():
+        if k != "quantizer.usage":
+            assert torch.equal(s2["prior." + k], v), k
+
+
+def test_resume_is_exact(corpus_dir, tmp_path):
+    def cfg(out, steps):
+        return {"seed": 3, "out_dir": str(out), "data": {"root": str(corpus_dir), "crop_frames": 30}, "model": TINY_PRIOR,
+                "train": {"batch_size": 4, "lr": 1e-3, "max_steps": steps, "log_every": 5, "restart_every": 4}}
+
+    train_stage1.main(cfg(tmp_path / "straight", 10))
+    train_stage1.main(cfg(tmp_path / "resumed", 6))
+    train_stage1.main(cfg(tmp_path / "resumed", 10), resume=True)
+    a = torch.load(tmp_path / "straight" / "checkpoint.pt", weights_only=False)["model"]
+    b = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=False)["model"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
