@@ -3,8 +3,8 @@
 Each case is a tiny random configuration exported exactly as a trained model would be
 (``model.safetensors`` + ``model.json``, see ``export.py``), plus
 
-- ``io.safetensors`` (float32): ``audio [N]`` (16 kHz input), the front end (``window [400]``,
-  ``mel_filters [80, 201]``, ``logmel [M, 80]`` before normalisation, ``features [M, 80]`` after),
+- ``io.safetensors`` (float32): ``audio [N]`` (16 kHz input), the front end (``window [400]`` and
+  ``mel_filters [80, 201]`` in ``tiny_two_stage`` only, ``logmel [M, 80]`` before normalisation, ``features [M, 80]`` after),
   ``encoder_output [T, d_enc]`` (speech encoder), ``audio_features [T, d]`` (after
   ``audio_feature_map``), per step ``decoder_input [T, d]`` (the fed-back token
   ``motion_map(m_{t−1}) + style``, before PPE), ``decoder_input_ppe [T, d]`` (after PPE),
@@ -114,8 +114,9 @@ def build_case(name: str, spec: dict, seed: int):
     batch = {"style": torch.tensor([style])}
     io = {"audio": audio}
     if kind == "mel":
-        io["window"] = fe.hann_window().float()
-        io["mel_filters"] = fe.mel_filterbank(fcfg).float()
+        if name == "tiny_two_stage":  # the fixed tables, once
+            io["window"] = fe.hann_window().float()
+            io["mel_filters"] = fe.mel_filterbank(fcfg).float()
         logmel = fe.log_mel(audio, fcfg)
         io["logmel"] = logmel.float()
         io["features"] = fe.normalize(logmel, fcfg).float()

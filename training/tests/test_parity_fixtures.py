@@ -1,0 +1,41 @@
+import json
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file
+
+from facetalk_train.export import load_exported
+from facetalk_train.make_parity_fixtures import CASES, OUT, write_case
+from facetalk_train.inference import model_inputs
+
+
+def test_committed_fixtures_are_reproduced(tmp_path):
+    total = sum(p.stat().st_size for p in OUT.rglob("*") if p.is_file())
+    assert total <= 2 * 1024 * 1024
+    for name, spec in CASES.items():
+        committed = OUT / name
+        meta = json.loads((committed / "io.json").read_text())
+        fresh = write_case(name, spec, tmp_path, meta["seed"])
+        assert json.loads((fresh / "io.json").read_text()) == meta
+        assert json.loads((fresh / "model.json").read_text())["architecture"] == \
+            json.loads((committed / "model.json").read_text())["architecture"]
+        for file in ("model.safetensors", "io.safetensors"):
+            a, b = load_file(committed / file), load_file(fresh / file)
+            assert a.keys() == b.keys(), file
+            for k in a:
+                assert torch.allclose(a[k], b[k], atol=1e-5, rtol=1e-5), (name, file, k)
+
+
+def test_exported_fixture_models_reproduce_their_outputs():
+    for name in CASES:
+        d = OUT / name
+        model, config = load_exported(d)
+        io, meta = load_file(d / "io.safetensors"), json.loads((d / "io.json").read_text())
+        batch = model_inputs(io["audio"], config, meta["style"])
+        assert batch["num_frames"] == meta["num_frames"]
+        if "features" in io:
+            assert torch.allclose(batch["mel"][0], io["features"], atol=1e-5)
+        out = model.generate(batch, meta["num_frames"])
+        assert torch.allclose(out["motion"][0], io["motion"], atol=1e-5)
+        if "code_indices" in meta:
+            assert out["codes"][0].tolist() == meta["code_indices"]
