@@ -26,6 +26,7 @@ import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 
+from . import features as fe
 from .data import Corpus, DataConfig, MotionDataset, collate
 
 
@@ -148,9 +149,17 @@ def unwrap(model):
 
 
 def build_data(cfg: dict, seed: int, needs_mel: bool, needs_audio: bool = False):
+    """The corpus and the training set of ``cfg["data"]``. With the ``causal`` front end and no
+    prior statistics yet, they are fitted on (up to 500 utterances of) the training split and
+    stored in the config, so that checkpoints and exports carry them."""
     data_cfg = DataConfig(**cfg.get("data", {}))
     data_cfg.needs_mel, data_cfg.needs_audio = needs_mel, needs_audio
     corpus = Corpus(data_cfg)
+    frontend = fe.FrontEndConfig(**data_cfg.frontend)
+    if needs_mel and frontend.normalization == "causal" and not frontend.prior_mean:
+        utts = corpus.split("train")[:500]
+        logmels = [fe.log_mel(torch.from_numpy(corpus.load_audio(u.id)), frontend) for u in utts]
+        data_cfg.frontend = fe.fit_causal_prior(logmels, frontend).to_dict()
     cfg["data"] = data_cfg.to_dict()  # resolved (styles, fps, …) for the checkpoint
     train = MotionDataset(corpus, "train", train=True, seed=seed)
     return corpus, train

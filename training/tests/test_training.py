@@ -44,3 +44,35 @@ def test_resume_is_exact(corpus_dir, tmp_path):
     a = torch.load(tmp_path / "straight" / "checkpoint.pt", weights_only=False)["model"]
     b = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=False)["model"]
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_causal_frontend_prior_is_fitted_and_exported(corpus_dir, tmp_path):
+    from facetalk_train import train_stage2
+    from facetalk_train.export import export_checkpoint, load_exported
+
+    from conftest import TINY_STAGE2
+
+    cfg = {"seed": 0, "out_dir": str(tmp_path / "nc"), "data": {"root": str(corpus_dir), "crop_frames": 30,
+           "frontend": {"normalization": "causal"}}, "model": dict(TINY_STAGE2, system="no_codebook"),
+           "train": {"batch_size": 4, "max_steps": 2, "log_every": 1}}
+    train_stage2.main(cfg)
+    _, config = load_exported(export_checkpoint(tmp_path / "nc" / "checkpoint.pt", tmp_path / "x"))
+    fr = config["frontend"]
+    assert fr["normalization"] == "causal" and len(fr["prior_mean"]) == 80 and min(fr["prior_var"]) > 0
+
+
+def test_wav2vec2_and_two_pass_training_run(corpus_dir, trained, tmp_path):
+    from facetalk_train import train_stage2
+
+    from conftest import TINY_STAGE2
+
+    w2v = {"type": "wav2vec2", "conv_dim": [16] * 7, "hidden_size": 16, "num_hidden_layers": 1,
+           "num_attention_heads": 2, "intermediate_size": 32, "num_conv_pos_embeddings": 8,
+           "num_conv_pos_embedding_groups": 2, "hidden_dropout": 0.0}
+    for name, model in {"w2v": dict(TINY_STAGE2, encoder=w2v), "two_pass": dict(TINY_STAGE2, feedback="two_pass")}.items():
+        cfg = {"seed": 0, "out_dir": str(tmp_path / name), "data": {"root": str(corpus_dir), "crop_frames": 30},
+               "stage1_checkpoint": str(trained["stage1"] / "checkpoint.pt"), "model": model,
+               "train": {"batch_size": 2, "max_steps": 3, "log_every": 1}}
+        train_stage2.main(cfg)
+        rows = [json.loads(l) for l in (tmp_path / name / "log.jsonl").read_text().splitlines()]
+        assert len([r for r in rows if "loss" in r]) == 3 and all(r["loss"] == r["loss"] for r in rows if "loss" in r)
