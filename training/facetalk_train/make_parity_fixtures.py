@@ -77,13 +77,16 @@ def test_audio(seconds: float, seed: int) -> torch.Tensor:
 
 
 def randomise(model: torch.nn.Module, g: torch.Generator):
-    """Perturbs LayerNorm/GroupNorm affine parameters and biases so every tensor matters."""
+    """Perturbs LayerNorm/GroupNorm affine parameters and biases, and gives zero-initialised
+    weights (the final motion projections) random values, so that every tensor matters."""
     with torch.no_grad():
         for name, p in model.named_parameters():
             if name.endswith("norm.weight") or ".layer_norm.weight" in name:
                 p.copy_(1.0 + 0.2 * torch.randn(p.shape, generator=g))
             elif name.endswith(".bias"):
                 p.copy_(0.1 * torch.randn(p.shape, generator=g))
+            elif not p.any():
+                p.copy_(torch.randn(p.shape, generator=g) / p.shape[-1] ** 0.5)
 
 
 def code_margins(features: torch.Tensor, codebook: torch.Tensor) -> torch.Tensor:

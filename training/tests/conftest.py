@@ -14,7 +14,7 @@ torch.set_num_threads(1)
 from facetalk_train.synthetic import make_corpus  # noqa: E402
 
 TINY_PRIOR = dict(hidden=32, encoder_layers=1, decoder_layers=2, n_heads=2, d_ff=64, face_quan_num=2,
-                  zquant_dim=8, codebook_size=32, decoder_window=12, dropout=0.0)
+                  zquant_dim=8, codebook_size=32, decoder_window=12, dropout=0.0, vq_weight=0.01)
 TINY_ENCODER = dict(type="log_mel", d_model=32, n_layers=2, n_heads=2, d_ff=64, lookahead_frames=1,
                     left_context=40, dropout=0.0)
 TINY_STAGE2 = dict(d_model=32, n_layers=2, n_heads=4, d_ff=64, dropout=0.0, encoder=TINY_ENCODER)
@@ -39,7 +39,7 @@ def trained(tmp_path_factory, corpus_dir):
     out = tmp_path_factory.mktemp("runs")
     train = {"batch_size": 4, "lr": 3e-3, "max_steps": 80, "log_every": 10, "restart_every": 20}
     s1 = {"seed": 0, "out_dir": str(out / "s1"), "data": {"root": str(corpus_dir), "crop_frames": 30},
-          "model": TINY_PRIOR, "train": train}
+          "model": TINY_PRIOR, "train": dict(train, max_steps=200, log_every=20)}
     train_stage1.main(s1)
     runs = {"stage1": out / "s1"}
     for system in ("two_stage", "no_codebook", "voca_style"):

@@ -136,6 +136,17 @@ def length_mask(lengths: torch.Tensor | None, t: int, device=None) -> torch.Tens
     return torch.arange(t, device=lengths.device)[None, :] < lengths[:, None]
 
 
+def zero_init_(linear: nn.Linear) -> nn.Linear:
+    """Zeroes a final motion projection: the model starts at the neutral face and its first
+    updates grow the useful directions. With the default init, outputs start at O(0.5) against
+    motion of O(0.01–0.1) and the first steps shrink the whole output path, which left the
+    stage-1 autoencoder on a constant-output plateau in our runs."""
+    nn.init.zeros_(linear.weight)
+    if linear.bias is not None:
+        nn.init.zeros_(linear.bias)
+    return linear
+
+
 # ----------------------------------------------------------------------------------------------
 # Attention, feed-forward, layers
 

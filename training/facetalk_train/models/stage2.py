@@ -52,6 +52,7 @@ from .layers import (
     biased_causal_bias,
     length_mask,
     periodic_positional_encoding,
+    zero_init_,
 )
 from .speech_encoder import build_speech_encoder
 from .vqvae import VQVAE, VQVAEConfig
@@ -135,7 +136,7 @@ class SpeechToMotion(nn.Module):
             self.prior.eval()
             self.feat_map = nn.Linear(d, prior.cfg.code_frame_dim, bias=False)
         elif cfg.system == "no_codebook":
-            self.motion_head = nn.Linear(d, cfg.motion_dim)
+            self.motion_head = zero_init_(nn.Linear(d, cfg.motion_dim))
         else:
             raise ValueError(f"unknown system {cfg.system!r}")
 

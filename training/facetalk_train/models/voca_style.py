@@ -19,7 +19,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from ..features import FEATURE_RATE, N_MELS
-from .layers import length_mask
+from .layers import length_mask, zero_init_
 from .speech_encoder import FrameGather
 from .stage2 import masked_mse
 
@@ -50,7 +50,7 @@ class VocaStyle(nn.Module):
             [nn.Linear(cfg.window_frames * cfg.n_mels, cfg.hidden), nn.Linear(cfg.hidden, cfg.hidden)]
         )
         self.style_embedding = nn.Embedding(cfg.n_styles, cfg.hidden)
-        self.output_proj = nn.Linear(cfg.hidden, cfg.motion_dim)
+        self.output_proj = zero_init_(nn.Linear(cfg.hidden, cfg.motion_dim))
         self.dropout = nn.Dropout(cfg.dropout)
 
     def predict(self, mel, num_frames: int, style_ids, mel_offset: int = 0):

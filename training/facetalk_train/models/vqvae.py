@@ -55,6 +55,7 @@ from .layers import (
     biased_causal_bias,
     key_padding_bias,
     length_mask,
+    zero_init_,
 )
 
 
@@ -71,7 +72,10 @@ class VQVAEConfig:
     zquant_dim: int = 32  # code dimension (zdim)
     codebook_size: int = 256  # K
     beta: float = 0.25  # commitment weight
-    vq_weight: float = 1.0  # weight of the whole VQ term (β of eq. 3)
+    # Weight of the whole VQ term (β of eq. 3). It must suit the motion's magnitude: the VQ terms
+    # live on O(1) latents, L_rec on the data's units. ARKit weights (L1 ≈ 0.02): 1.0 collapsed
+    # the prior to a constant output in our runs, 0.1 and 0.01 trained (0.01 best).
+    vq_weight: float = 1.0
     decoder_window: int | None = 150  # past frames the causal decoder attends (None: all)
     leaky_slope: float = 0.2
     dropout: float = 0.1
@@ -210,7 +214,7 @@ class PriorDecoder(nn.Module):
             EncoderLayer(h, cfg.n_heads, cfg.d_ff, cfg.dropout) for _ in range(cfg.decoder_layers)
         )
         self.norm = nn.LayerNorm(h, eps=LN_EPS)
-        self.output_proj = nn.Linear(h, cfg.motion_dim)
+        self.output_proj = zero_init_(nn.Linear(h, cfg.motion_dim))
         self.register_buffer("slopes", alibi_slopes(cfg.n_heads), persistent=False)
 
     def self_bias(self, q_pos, k_pos):
