@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Runs every test of the repository: formatting and lints, the Rust workspace's unit, parity and
-# integration tests (including the Khronos glTF validator on exported files).
-# Usage: scripts/test-all.sh   (from anywhere; needs cargo, node and npm)
+# integration tests (including the Khronos glTF validator on exported files), and the training
+# pipeline's pytest suite (CPU torch).
+# Usage: scripts/test-all.sh   (from anywhere; needs cargo, node, npm and training/requirements.txt)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -16,3 +17,6 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 
 echo "== cargo test"
 cargo test --workspace --locked
+
+echo "== pytest training/"
+python -m pytest -q training/
