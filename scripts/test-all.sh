@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Runs every test of the repository: formatting and lints, the Rust workspace's unit, parity and
-# integration tests (including the Khronos glTF validator on exported files).
+# integration tests (including the Khronos glTF validator on exported files), and the Python
+# tests of training/ (corpus generator, checkpoint converter, training pipeline; CPU torch).
 # Usage: scripts/test-all.sh   (from anywhere; needs cargo, node and npm, and for the Python tests
 # flite, espeak-ng, sox and training/requirements-test.txt in $PYTHON, default python3)
 set -euo pipefail
@@ -18,6 +19,6 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 echo "== cargo test"
 cargo test --workspace --locked
 
-echo "== pytest training/tests (the corpus generator; drives target/debug/facetalk)"
+echo "== pytest training/ (corpus generator, which drives target/debug/facetalk; converter; training)"
 cargo build --locked -q -p facetalk-infer --bin facetalk
-"${PYTHON:-python3}" -m pytest -q training/tests
+"${PYTHON:-python3}" -m pytest -q training/
