@@ -442,21 +442,28 @@ impl Document {
         }];
         let json_text = json::serialize::to_vec(&self.root)
             .map_err(|e| ExportError::Invalid(format!("JSON serialisation failed: {e}")))?;
-        let total = 12 + 8 + json_text.len().next_multiple_of(4) + 8 + self.bin.len();
-        let length = u32::try_from(total)
-            .map_err(|_| ExportError::Invalid("the file would exceed 4 GiB".into()))?;
-        let glb = gltf::binary::Glb {
-            header: gltf::binary::Header {
-                magic: *b"glTF",
-                version: 2,
-                length,
-            },
-            json: Cow::Owned(json_text),
-            bin: Some(Cow::Owned(self.bin)),
-        };
-        glb.to_vec()
-            .map_err(|e| ExportError::Invalid(format!("GLB packing failed: {e}")))
+        pack_glb(json_text, self.bin)
     }
+}
+
+/// A binary glTF file from its JSON chunk and binary chunk (both padded by the packer), refusing
+/// files of 4 GiB or more, whose length the GLB header cannot hold.
+pub fn pack_glb(json_chunk: Vec<u8>, bin_chunk: Vec<u8>) -> Result<Vec<u8>, ExportError> {
+    let total =
+        12 + 8 + json_chunk.len().next_multiple_of(4) + 8 + bin_chunk.len().next_multiple_of(4);
+    let length = u32::try_from(total)
+        .map_err(|_| ExportError::Invalid("the file would exceed 4 GiB".into()))?;
+    gltf::binary::Glb {
+        header: gltf::binary::Header {
+            magic: *b"glTF",
+            version: 2,
+            length,
+        },
+        json: Cow::Owned(json_chunk),
+        bin: Some(Cow::Owned(bin_chunk)),
+    }
+    .to_vec()
+    .map_err(|e| ExportError::Invalid(format!("GLB packing failed: {e}")))
 }
 
 /// The sorted distinct vertices an index list uses.

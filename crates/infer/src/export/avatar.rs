@@ -8,6 +8,7 @@ use std::path::Path;
 
 use facetalk_core::Motion;
 use facetalk_core::arkit::ARKIT_NAMES;
+use facetalk_core::gltf_export::pack_glb;
 use serde_json::{Value, json};
 
 use super::ExportError;
@@ -108,18 +109,7 @@ pub fn animate_avatar(
     buffers[0]["byteLength"] = json!(bin.len());
 
     let json_bytes = serde_json::to_vec(&root).map_err(|e| invalid(e.to_string()))?;
-    let total = 12 + 8 + json_bytes.len().next_multiple_of(4) + 8 + bin.len();
-    let out = gltf::binary::Glb {
-        header: gltf::binary::Header {
-            magic: *b"glTF",
-            version: 2,
-            length: u32::try_from(total).map_err(|_| invalid("the result exceeds 4 GiB".into()))?,
-        },
-        json: Cow::Owned(json_bytes),
-        bin: Some(Cow::Owned(bin)),
-    }
-    .to_vec()
-    .map_err(|e| invalid(e.to_string()))?;
+    let out = pack_glb(json_bytes, bin).map_err(|e| invalid(e.to_string()))?;
     Ok((out, reports))
 }
 
