@@ -53,6 +53,28 @@ impl PeriodicPositionalEncoding {
         Self { table }
     }
 
+    /// The same encoding computed in `f64` and cast once, as the two-stage model's PyTorch code
+    /// (`layers.periodic_positional_encoding`) computes it.
+    pub fn new_f64(d_model: usize, period: usize) -> Self {
+        let period = period.max(1);
+        let factor = -(10000.0f64.ln()) / d_model as f64;
+        let mut table = Tensor::zeros([period, d_model]);
+        for (t, row) in table
+            .data_mut()
+            .chunks_exact_mut(d_model.max(1))
+            .enumerate()
+        {
+            for (k2, pair) in row.chunks_mut(2).enumerate() {
+                let angle = t as f64 * ((2 * k2) as f64 * factor).exp();
+                pair[0] = angle.sin() as f32;
+                if let Some(c) = pair.get_mut(1) {
+                    *c = angle.cos() as f32;
+                }
+            }
+        }
+        Self { table }
+    }
+
     /// The encoding of position `t`.
     pub fn row(&self, t: usize) -> &[f32] {
         self.table.row(t % self.table.shape()[0])
@@ -87,13 +109,15 @@ pub fn alignment_window(dataset: Dataset, i: usize) -> Range<usize> {
 }
 
 /// Multi-head attention of one query over `n` keys: `q: [H·d]`, `keys` and `values`: `[n, H·d]`
-/// row-major, heads side by side; `bias(h, j)` is added to the logits of head `h`. The query must
-/// already carry PyTorch's `head_dim^-0.5` scaling.
-fn attend_one(
+/// row-major, heads side by side; the logit of head `h` and key `j` is `(q_h·k_j)·scale + bias(h, j)`.
+/// The peers' queries already carry PyTorch's `head_dim^-0.5` scaling (`scale` 1, exact); the
+/// two-stage model scales the products, as its PyTorch code does.
+pub(super) fn attend_one(
     q: &[f32],
     keys: &[f32],
     values: &[f32],
     heads: usize,
+    scale: f32,
     bias: impl Fn(usize, usize) -> f32,
 ) -> Vec<f32> {
     let width = q.len();
@@ -105,7 +129,7 @@ fn attend_one(
         let qh = &q[h * d..(h + 1) * d];
         for (j, s) in scores.iter_mut().enumerate() {
             let kh = &keys[j * width + h * d..j * width + (h + 1) * d];
-            *s = qh.iter().zip(kh).map(|(a, b)| a * b).sum::<f32>() + bias(h, j);
+            *s = qh.iter().zip(kh).map(|(a, b)| a * b).sum::<f32>() * scale + bias(h, j);
         }
         softmax_in_place(&mut scores);
         let oh = &mut out[h * d..(h + 1) * d];
@@ -221,7 +245,7 @@ impl TransformerDecoderLayer {
         cache.keys.extend(self.self_attn.k.forward_row(x)?);
         cache.values.extend(self.self_attn.v.forward_row(x)?);
         let q = self.self_attn.query(x)?;
-        let sa = attend_one(&q, &cache.keys, &cache.values, heads, |h, j| {
+        let sa = attend_one(&q, &cache.keys, &cache.values, heads, 1.0, |h, j| {
             biased_mask_value(h, i, j, period)
         });
         let h1 = self.residual_norm(x, &self.self_attn.out_proj.forward_row(&sa)?, &self.norm1)?;
@@ -240,7 +264,7 @@ impl TransformerDecoderLayer {
             ));
         };
         let q = self.multihead_attn.query(&h1)?;
-        let ca = attend_one(&q, keys, values, self.multihead_attn.heads, |_, _| 0.0);
+        let ca = attend_one(&q, keys, values, self.multihead_attn.heads, 1.0, |_, _| 0.0);
         let h2 = self.residual_norm(
             &h1,
             &self.multihead_attn.out_proj.forward_row(&ca)?,
@@ -418,6 +442,7 @@ mod tests {
             &[1.0, 0.0, 0.0, 1.0],
             &[1.0, 2.0, 3.0, 4.0],
             1,
+            1.0,
             |_, j| {
                 if j == 1 { f32::NEG_INFINITY } else { 0.0 }
             },

@@ -13,6 +13,9 @@
 //! - [`peer`]: a converted model directory ([`PeerModel`]) and what it predicts ([`VertexMotion`]);
 //! - [`audio`]: reading 16 kHz WAV files and the wav2vec2 input normalisation.
 //!
+//! [`two_stage`] runs our own model, exported by `training/facetalk_train`, with the same building
+//! blocks.
+//!
 //! `../shared/reference/codetalker-faceformer.md` (in the project's shared material) describes the
 //! official behaviour these ports reproduce, quirks included.
 
@@ -22,6 +25,7 @@ pub mod decoder;
 pub mod faceformer;
 mod layers;
 pub mod peer;
+pub mod two_stage;
 pub mod wav2vec2;
 
 use std::path::PathBuf;

@@ -459,9 +459,36 @@ impl Wav2Vec2Model {
             Dataset::Biwi => cnn_features.slice_rows(0, frames)?,
             Dataset::Vocaset => ops::linear_interpolate_time(&cnn_features, frames)?,
         };
+        self.encode_adapted(cnn_features, &adapted)
+    }
+
+    /// The encoder with the CNN features resampled to exactly `frames` frames by linear
+    /// interpolation with aligned corners (what the two-stage model's wav2vec2 encoder does, with
+    /// `frames` the motion frame count), on normalised 16 kHz audio. Fails when the audio is
+    /// shorter than the CNN's receptive field.
+    pub fn forward_resampled(
+        &self,
+        input_values: &[f32],
+        frames: usize,
+    ) -> Result<AudioEncoding, ModelError> {
+        let samples = input_values.len();
+        if self.config.cnn_frames(samples) == 0 {
+            return Err(ModelError::AudioTooShort { samples });
+        }
+        let cnn_features = self.feature_extractor.forward(input_values)?;
+        let adapted = ops::linear_interpolate_time(&cnn_features, frames)?;
+        self.encode_adapted(cnn_features, &adapted)
+    }
+
+    /// Feature projection and transformer on CNN features already at the output rate.
+    fn encode_adapted(
+        &self,
+        cnn_features: Tensor,
+        adapted: &Tensor,
+    ) -> Result<AudioEncoding, ModelError> {
         let feature_projection = self
             .projection
-            .forward(&self.projection_norm.forward(&adapted)?)?;
+            .forward(&self.projection_norm.forward(adapted)?)?;
         let mut x = self.pos_conv_embed.forward(&feature_projection)?;
         x.add_assign(&feature_projection)?;
         let mut x = self.encoder_norm.forward(&x)?;

@@ -1,0 +1,248 @@
+//! Our two-stage model (the paper's system, trained and exported by `training/facetalk_train`),
+//! run in pure Rust from `model.safetensors` + `model.json`, exact to the PyTorch code to float
+//! rounding. Module names follow the PyTorch modules, so a tensor name means the same on both
+//! sides:
+//!
+//! - [`config`]: `model.json` (`export.py`);
+//! - [`features`]: the log-mel front end (`features.py`);
+//! - [`layers`]: attention, pre-norm layers with a key/value cache, ALiBi slopes and masks
+//!   (`models/layers.py`);
+//! - [`speech_encoder`]: the log-mel and wav2vec 2.0 speech encoders (`models/speech_encoder.py`);
+//! - [`stage2`]: the autoregressive decoder and its heads (`models/stage2.py`);
+//! - [`vqvae`]: the quantizer and the causal prior decoder (`models/vqvae.py`).
+//!
+//! [`TwoStageModel`] runs the `two_stage` system and its `no_codebook` ablation; inference is
+//! O(T) with caches and has no length limit.
+
+pub mod config;
+pub mod features;
+pub mod layers;
+pub mod speech_encoder;
+pub mod stage2;
+pub mod vqvae;
+
+use std::path::Path;
+
+use facetalk_core::{Motion, Tensor, Weights};
+
+use self::config::{EncoderConfig, FrontEnd, ModelConfig, MotionSpace};
+use self::features::LogMel;
+use self::speech_encoder::{LogMelSpeechEncoder, Wav2Vec2SpeechEncoder};
+use self::stage2::{DecodeTrace, SpeechToMotion};
+use super::ModelError;
+
+/// The speech encoder with its front end.
+#[derive(Debug)]
+enum SpeechEncoder {
+    LogMel {
+        frontend: LogMel,
+        encoder: LogMelSpeechEncoder,
+    },
+    Wav2Vec2(Wav2Vec2SpeechEncoder),
+}
+
+/// Vertex offsets from the template, one frame of `vertex_count` offsets after another (the
+/// output of a `vertices` model, in data units).
+#[derive(Clone, Debug, PartialEq)]
+pub struct VertexOffsets {
+    /// Frames per second.
+    pub fps: f32,
+    /// Vertices per frame.
+    pub vertex_count: usize,
+    /// `frames × vertex_count` offsets, frame-major.
+    pub offsets: Vec<[f32; 3]>,
+}
+
+impl VertexOffsets {
+    /// Number of frames.
+    pub fn frame_count(&self) -> usize {
+        self.offsets.len() / self.vertex_count.max(1)
+    }
+}
+
+/// What a model animates.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Animation {
+    /// ARKit-52 weights with the model's blendshape names and frame rate.
+    Blendshapes(Motion),
+    /// Vertex offsets from the template.
+    Vertices(VertexOffsets),
+}
+
+/// Every intermediate of one run, as the parity fixtures record them.
+#[derive(Clone, Debug)]
+pub struct Trace {
+    /// Log-mel before normalisation, `[M, n_mels]` (log-mel models).
+    pub logmel: Option<Tensor>,
+    /// The front end's output, `[M, n_mels]` (log-mel models).
+    pub features: Option<Tensor>,
+    /// The normalised samples (wav2vec2 models).
+    pub normalized_audio: Option<Vec<f32>>,
+    /// The CNN features, `[S, C]` (wav2vec2 models).
+    pub cnn_features: Option<Tensor>,
+    /// The speech encoder's output, `[T, d_enc]`.
+    pub encoder_output: Tensor,
+    /// After `audio_feature_map`, `[T, d]`.
+    pub audio_features: Tensor,
+    /// The decoder's per-step values.
+    pub decode: DecodeTrace,
+    /// Code indices, `T` rows of `fq` (`two_stage`).
+    pub codes: Vec<Vec<usize>>,
+    /// The motion in model units (before dividing by `motion_scale`), `T` rows of `D`.
+    pub motion: Vec<Vec<f32>>,
+}
+
+/// An exported two-stage (or `no_codebook`) model, loaded.
+#[derive(Debug)]
+pub struct TwoStageModel {
+    config: ModelConfig,
+    encoder: SpeechEncoder,
+    stage2: SpeechToMotion,
+}
+
+impl TwoStageModel {
+    /// Loads `dir/model.json` and the weights file it names, checking every tensor's name and
+    /// shape and the tensor count.
+    pub fn load(dir: impl AsRef<Path>) -> Result<Self, ModelError> {
+        let dir = dir.as_ref();
+        let config = ModelConfig::from_file(&dir.join("model.json"))?;
+        let weights = Weights::open(dir.join(&config.tensors.file))?;
+        let count = weights.names().len();
+        if count != config.tensors.count {
+            return Err(ModelError::Config(format!(
+                "{} holds {count} tensors, model.json says {}",
+                config.tensors.file, config.tensors.count
+            )));
+        }
+        let arch = &config.architecture;
+        let encoder = match (&arch.encoder, &config.frontend) {
+            (EncoderConfig::LogMel(enc), FrontEnd::LogMel(fe)) => SpeechEncoder::LogMel {
+                frontend: LogMel::new(fe),
+                encoder: LogMelSpeechEncoder::load(&weights, enc, config.fps)?,
+            },
+            (EncoderConfig::Wav2Vec2(enc), FrontEnd::Wav2Vec2 { .. }) => {
+                SpeechEncoder::Wav2Vec2(Wav2Vec2SpeechEncoder::load(&weights, enc)?)
+            }
+            _ => {
+                return Err(ModelError::Config(
+                    "the front end does not fit the speech encoder".into(),
+                ));
+            }
+        };
+        let d_enc = match &encoder {
+            SpeechEncoder::LogMel { encoder, .. } => encoder.out_dim(),
+            SpeechEncoder::Wav2Vec2(e) => e.out_dim(),
+        };
+        let stage2 = SpeechToMotion::load(&weights, arch, d_enc)?;
+        Ok(Self {
+            config,
+            encoder,
+            stage2,
+        })
+    }
+
+    /// The model's configuration.
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// Motion frames for `samples` 16 kHz samples: `N·fps // 16000`.
+    pub fn num_frames(&self, samples: usize) -> usize {
+        (samples as u64 * u64::from(self.config.fps) / 16000) as usize
+    }
+
+    /// Runs the model on 16 kHz mono `samples` with style `style`, recording every intermediate.
+    pub fn trace(&self, samples_16k: &[f32], style: usize) -> Result<Trace, ModelError> {
+        self.run(samples_16k, style, true)
+    }
+
+    fn run(&self, samples: &[f32], style: usize, record: bool) -> Result<Trace, ModelError> {
+        if style >= self.stage2.n_styles() {
+            return Err(ModelError::Style(format!(
+                "style {style} does not exist: the model has {} ({})",
+                self.stage2.n_styles(),
+                self.config.styles.join(", ")
+            )));
+        }
+        let frames = self.num_frames(samples.len());
+        if frames == 0 {
+            return Err(ModelError::AudioTooShort {
+                samples: samples.len(),
+            });
+        }
+        let mut trace = Trace {
+            logmel: None,
+            features: None,
+            normalized_audio: None,
+            cnn_features: None,
+            encoder_output: Tensor::zeros([0, 0]),
+            audio_features: Tensor::zeros([0, 0]),
+            decode: DecodeTrace::default(),
+            codes: Vec::new(),
+            motion: Vec::new(),
+        };
+        trace.encoder_output = match &self.encoder {
+            SpeechEncoder::LogMel { frontend, encoder } => {
+                let mut rows = frontend.log_mel(samples);
+                if record {
+                    trace.logmel = Some(features::to_tensor(&rows, frontend.n_mels()));
+                }
+                frontend.normalize(&mut rows);
+                let mel = features::to_tensor(&rows, frontend.n_mels());
+                let out = encoder.forward(&mel, frames)?;
+                if record {
+                    trace.features = Some(mel);
+                }
+                out
+            }
+            SpeechEncoder::Wav2Vec2(encoder) => {
+                let out = encoder.forward(samples, frames)?;
+                if record {
+                    trace.normalized_audio = Some(out.normalized_audio);
+                    trace.cnn_features = Some(out.cnn_features);
+                }
+                out.hidden
+            }
+        };
+        trace.audio_features = self.stage2.audio_features(&trace.encoder_output)?;
+        let decoded = self.stage2.generate(
+            &trace.audio_features,
+            style,
+            record.then_some(&mut trace.decode),
+        )?;
+        trace.codes = decoded.codes;
+        trace.motion = decoded.motion;
+        Ok(trace)
+    }
+
+    /// Animates 16 kHz mono `samples` with style `style` (an index into
+    /// [`config().styles`](ModelConfig::styles)): ARKit weights for `arkit52` models, vertex
+    /// offsets for `vertices` models, in data units (divided by `motion_scale`), `N·fps // 16000`
+    /// frames.
+    pub fn animate(&self, samples_16k: &[f32], style: usize) -> Result<Animation, ModelError> {
+        let trace = self.run(samples_16k, style, false)?;
+        let scale = self.config.motion_scale as f32;
+        let frames: Vec<Vec<f32>> = trace
+            .motion
+            .into_iter()
+            .map(|row| row.into_iter().map(|v| v / scale).collect())
+            .collect();
+        let fps = self.config.fps as f32;
+        match self.config.motion_space {
+            MotionSpace::Arkit52 => {
+                let names = self.config.blendshape_names.clone().unwrap_or_default();
+                Motion::new(fps, names, frames)
+                    .map(Animation::Blendshapes)
+                    .map_err(|e| ModelError::Config(format!("model output: {}", e.0)))
+            }
+            MotionSpace::Vertices => Ok(Animation::Vertices(VertexOffsets {
+                fps,
+                vertex_count: self.config.vertex_count.unwrap_or(0),
+                offsets: frames
+                    .iter()
+                    .flat_map(|f| f.chunks_exact(3).map(|c| [c[0], c[1], c[2]]))
+                    .collect(),
+            })),
+        }
+    }
+}
