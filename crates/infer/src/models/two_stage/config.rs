@@ -77,7 +77,7 @@ pub struct TensorsInfo {
 pub enum FrontEnd {
     /// `features.FrontEndConfig`.
     #[serde(rename = "log_mel")]
-    LogMel(LogMelFrontEnd),
+    LogMel(Box<LogMelFrontEnd>),
     /// Raw samples normalised over the clip, `(x − μ)/sqrt(σ² + normalize_eps)`.
     #[serde(rename = "wav2vec2")]
     Wav2Vec2 {
