@@ -236,3 +236,56 @@ fn long_input_runs_and_keeps_its_causal_prefix() {
     assert_eq!(out.motion.len(), 1200);
     assert!(out.motion.iter().flatten().all(|v| v.is_finite()));
 }
+
+/// A copy of `tiny_two_stage` with its `model.json` edited by `edit`, loaded.
+fn load_edited(edit: impl Fn(&mut Value)) -> Result<TwoStageModel, String> {
+    let src = case_dir("tiny_two_stage");
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::copy(
+        src.join("model.safetensors"),
+        dir.path().join("model.safetensors"),
+    )
+    .unwrap();
+    let mut config: Value =
+        serde_json::from_str(&std::fs::read_to_string(src.join("model.json")).unwrap()).unwrap();
+    edit(&mut config);
+    std::fs::write(dir.path().join("model.json"), config.to_string()).unwrap();
+    TwoStageModel::load(dir.path()).map_err(|e| e.to_string())
+}
+
+#[test]
+fn load_errors_name_the_problem() {
+    assert!(load_edited(|_| {}).is_ok());
+    let err = load_edited(|c| c["architecture"]["d_model"] = 40.into()).unwrap_err();
+    assert!(
+        err.contains("`feat_map.weight` has shape [16, 32]"),
+        "{err}"
+    );
+    let err = load_edited(|c| c["architecture"]["encoder"]["n_layers"] = 3.into()).unwrap_err();
+    assert!(err.contains("speech_encoder.layers.2"), "{err}");
+    let err = load_edited(|c| {
+        c["system"] = "voca_style".into();
+        c["architecture"]["system"] = "voca_style".into();
+    })
+    .unwrap_err();
+    assert!(err.contains("unsupported"), "{err}");
+    let err = load_edited(|c| c["styles"] = serde_json::json!(["a"])).unwrap_err();
+    assert!(err.contains("n_styles"), "{err}");
+    let err = load_edited(|c| c["frontend"]["n_fft"] = 512.into()).unwrap_err();
+    assert!(err.contains("n_fft"), "{err}");
+    let err = load_edited(|c| c["tensors"]["count"] = 1.into()).unwrap_err();
+    assert!(err.contains("tensors"), "{err}");
+}
+
+#[test]
+fn unnormalised_front_end_is_the_log_mel() {
+    let case = load("tiny_two_stage");
+    let FrontEnd::LogMel(fe) = &case.model.config().frontend else {
+        panic!("tiny_two_stage has a log-mel front end");
+    };
+    let mut plain = (**fe).clone();
+    plain.normalization = facetalk_infer::models::two_stage::config::Normalization::None;
+    let audio = tensor(&case, "audio").into_vec();
+    let out = LogMel::new(&plain).features(&audio);
+    check("tiny_two_stage", &case, "logmel", &out, 0.0);
+}
