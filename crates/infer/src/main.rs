@@ -12,6 +12,7 @@ use facetalk_infer::animator::STYLE_PRESETS;
 use facetalk_infer::assets::default_head;
 
 use cli::outputs::{OutputFormat, Target, write_motion, write_vertex_motion};
+use cli::peer_driven::Prediction;
 use cli::{peer_driven, phone_driven};
 
 /// Speech in, a talking 3D face out.
@@ -39,8 +40,8 @@ enum Command {
         /// `sil`, `sp`, `pau` = silence).
         #[arg(long, value_name = "TIMINGS.tsv", conflicts_with = "model")]
         phones: Option<PathBuf>,
-        /// A model directory converted from a CodeTalker or FaceFormer checkpoint by
-        /// `training/convert_peer.py`.
+        /// A model directory: exported by facetalk's training (`model.json`), or converted from a
+        /// CodeTalker or FaceFormer checkpoint by `training/convert_peer.py`.
         #[arg(long, value_name = "DIR")]
         model: Option<PathBuf>,
         /// Output: a `.glb`, `.json`, `.csv` or `.npy` file, or a directory ending in `/`.
@@ -48,7 +49,7 @@ enum Command {
         output: PathBuf,
         /// Drive this glTF avatar (`.glb`) instead of the built-in head; its morph targets are
         /// matched to ARKit names.
-        #[arg(long, value_name = "AVATAR.glb", conflicts_with = "model")]
+        #[arg(long, value_name = "AVATAR.glb")]
         face: Option<PathBuf>,
         /// With `.npy` output: vertex positions (T×V×3) instead of blendshape weights.
         #[arg(long)]
@@ -130,9 +131,21 @@ fn run(cli: Cli) -> Result<()> {
                         mix: style_mix.as_deref(),
                     };
                     let mode = peer_driven::parse_mode(&mode)?;
-                    let motion = peer_driven::animate(model, speech, &style, mode)?;
-                    write_vertex_motion(&motion, format, &target.output)?;
-                    (motion.frame_count(), motion.fps)
+                    match peer_driven::animate(model, speech, &style, mode)? {
+                        Prediction::Blendshapes(motion) => {
+                            write_motion(&motion, format, &target, Some(speech))?;
+                            (motion.frames.len(), motion.fps)
+                        }
+                        Prediction::Vertices(motion) => {
+                            if target.face.is_some() {
+                                bail!(
+                                    "--face needs a blendshape model; this one predicts vertices"
+                                );
+                            }
+                            write_vertex_motion(&motion, format, &target.output)?;
+                            (motion.frame_count(), motion.fps)
+                        }
+                    }
                 }
                 _ => bail!(
                     "give --phones TIMINGS.tsv (phone-driven animation) or --model DIR (a converted \

@@ -330,3 +330,60 @@ fn converted_model_from_the_command_line_matches_the_official_prediction() {
     assert_ok(&info);
     assert!(String::from_utf8_lossy(&info.stdout).contains("FaceTalk_170904_00128_TA"));
 }
+
+/// `facetalk animate SPEECH --model DIR` with a model exported by facetalk's training: ARKit motion
+/// that every blendshape output takes, equal to the library's.
+#[test]
+fn own_model_from_the_command_line() {
+    use facetalk_infer::models::two_stage::{Animation, TwoStageModel};
+    let dir = tempfile::tempdir().unwrap();
+    let model = repo("tests/fixtures/model/tiny_two_stage");
+    let wav = repo("assets/samples/hello.wav");
+    let json = dir.path().join("own.json");
+    let glb = dir.path().join("own.glb");
+    for out in [&json, &glb] {
+        let args = [
+            "animate",
+            wav.to_str().unwrap(),
+            "--model",
+            model.to_str().unwrap(),
+            "--style",
+            "2",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        assert_ok(&facetalk(&args));
+    }
+    let motion: Motion = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let samples = facetalk_infer::audio::load_audio_16k(&wav).unwrap().samples;
+    let Animation::Blendshapes(want) = TwoStageModel::load(&model)
+        .unwrap()
+        .animate(&samples, 2)
+        .unwrap()
+    else {
+        panic!("the tiny two-stage fixture is an ARKit model");
+    };
+    assert_eq!(motion.names, want.names);
+    assert_eq!(motion.frames.len(), want.frames.len());
+    for (a, b) in motion
+        .frames
+        .iter()
+        .flatten()
+        .zip(want.frames.iter().flatten())
+    {
+        assert!((a - b).abs() <= 1e-6);
+    }
+    assert_eq!(khronos_validate(&glb).0, 0);
+    let bad_style = facetalk(&[
+        "animate",
+        wav.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "--style",
+        "7",
+        "-o",
+        json.to_str().unwrap(),
+    ]);
+    assert!(!bad_style.status.success());
+    assert!(String::from_utf8_lossy(&bad_style.stderr).contains("style 7 does not exist"));
+}

@@ -1,10 +1,27 @@
-//! `facetalk animate SPEECH --model DIR`: a converted CodeTalker or FaceFormer checkpoint.
+//! `facetalk animate SPEECH --model DIR`: a model directory — one exported by facetalk's own
+//! training (`model.json`), or a CodeTalker/FaceFormer checkpoint converted by
+//! `training/convert_peer.py` (`config.json`).
 
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
+use facetalk_core::Motion;
 use facetalk_infer::audio::load_audio_16k;
+use facetalk_infer::models::two_stage::{Animation, TwoStageModel};
 use facetalk_infer::models::{CodeTalkerMode, PeerModel, StyleSelection, VertexMotion};
+
+/// What a model directory's network predicts.
+pub enum Prediction {
+    /// ARKit blendshape motion (facetalk's own ARKit models).
+    Blendshapes(Motion),
+    /// Vertex positions (converted peers; facetalk's vertex-space models, template not added).
+    Vertices(VertexMotion),
+}
+
+/// Whether `dir` holds a model exported by facetalk's training (rather than a converted peer).
+fn is_own_model(dir: &Path) -> bool {
+    dir.join("model.json").is_file()
+}
 
 /// How the model's speaking style is chosen on the command line.
 pub struct StyleArgs<'a> {
@@ -34,13 +51,17 @@ impl StyleArgs<'_> {
                 weight,
             });
         }
-        let index = self.subject.parse::<usize>().with_context(|| {
+        Ok(StyleSelection::Subject(self.subject_index()?))
+    }
+
+    /// The `--style N` index.
+    fn subject_index(&self) -> Result<usize> {
+        self.subject.parse::<usize>().with_context(|| {
             format!(
-                "--style `{}`: a converted model's style is a training-subject index (see `facetalk info --model DIR`)",
+                "--style `{}`: a model's style is a training-speaker index (see `facetalk info --model DIR`)",
                 self.subject
             )
-        })?;
-        Ok(StyleSelection::Subject(index))
+        })
     }
 }
 
@@ -62,22 +83,47 @@ pub fn parse_mode(mode: &str) -> Result<CodeTalkerMode> {
     }
 }
 
-/// Vertex motion predicted from `speech` by the model in `model_dir`.
+/// The motion the model in `model_dir` predicts from `speech`.
 pub fn animate(
     model_dir: &Path,
     speech: &Path,
     style: &StyleArgs<'_>,
     mode: CodeTalkerMode,
-) -> Result<VertexMotion> {
-    let model = PeerModel::load(model_dir)?;
+) -> Result<Prediction> {
     let audio = load_audio_16k(speech)?;
-    model
+    let failed = || format!("{}: cannot animate", speech.display());
+    if is_own_model(model_dir) {
+        if style.mix.is_some() {
+            bail!("--style-mix applies to converted CodeTalker/FaceFormer models only");
+        }
+        let model = TwoStageModel::load(model_dir)?;
+        let index = style.subject_index()?;
+        return Ok(
+            match model.animate(&audio.samples, index).with_context(failed)? {
+                Animation::Blendshapes(motion) => Prediction::Blendshapes(motion),
+                Animation::Vertices(v) => Prediction::Vertices(VertexMotion {
+                    fps: v.fps,
+                    vertex_count: v.vertex_count,
+                    positions: v.offsets,
+                }),
+            },
+        );
+    }
+    let model = PeerModel::load(model_dir)?;
+    let motion = model
         .predict(&audio.samples, style.selection()?, mode)
-        .with_context(|| format!("{}: cannot animate", speech.display()))
+        .with_context(failed)?;
+    Ok(Prediction::Vertices(motion))
 }
 
-/// Prints a converted model's architecture and styles.
+/// Prints a model's architecture and styles.
 pub fn info(model_dir: &Path) -> Result<()> {
+    if is_own_model(model_dir) {
+        let model = TwoStageModel::load(model_dir)?;
+        println!("model: {}", model_dir.display());
+        println!("{:#?}", model.config());
+        return Ok(());
+    }
     let model = PeerModel::load(model_dir)?;
     let config = model.config();
     println!("model: {}", model_dir.display());
