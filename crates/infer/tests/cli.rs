@@ -169,6 +169,7 @@ fn bad_input_fails_cleanly_without_output() {
         path.display().to_string()
     };
     let good = sample_phones();
+    let good_wav = repo("assets/samples/hello.wav").display().to_string();
     let bad_tsv = write("bad.tsv", b"0.0\t0.1\tAA\n0.1\tzero\tB\n");
     let unknown_phone = write("unknown.tsv", b"0.0\t0.1\tXQ\n");
     let not_glb = write("not_avatar.glb", b"hello");
@@ -179,6 +180,33 @@ fn bad_input_fails_cleanly_without_output() {
         path.display().to_string()
     };
     let not_audio = write("noise.wav", b"RIFF....WAVEjunk");
+    let one_sample = {
+        let mut wav = b"RIFF".to_vec();
+        wav.extend_from_slice(&38u32.to_le_bytes());
+        wav.extend_from_slice(b"WAVEfmt ");
+        wav.extend_from_slice(&16u32.to_le_bytes());
+        wav.extend_from_slice(&1u16.to_le_bytes()); // PCM
+        wav.extend_from_slice(&1u16.to_le_bytes()); // mono
+        wav.extend_from_slice(&16_000u32.to_le_bytes());
+        wav.extend_from_slice(&32_000u32.to_le_bytes());
+        wav.extend_from_slice(&2u16.to_le_bytes());
+        wav.extend_from_slice(&16u16.to_le_bytes());
+        wav.extend_from_slice(b"data");
+        wav.extend_from_slice(&2u32.to_le_bytes());
+        wav.extend_from_slice(&1000i16.to_le_bytes());
+        write("one_sample.wav", &wav)
+    };
+    let tiny_model = repo("tests/fixtures/model/tiny_two_stage");
+    let corrupt_model = {
+        let dir = dir.path().join("corrupt_model");
+        std::fs::create_dir(&dir).unwrap();
+        std::fs::copy(tiny_model.join("model.json"), dir.join("model.json")).unwrap();
+        let weights = std::fs::read(tiny_model.join("model.safetensors")).unwrap();
+        std::fs::write(dir.join("model.safetensors"), &weights[..weights.len() / 3]).unwrap();
+        dir.display().to_string()
+    };
+    let tiny_model = tiny_model.display().to_string();
+    let out_json = dir.path().join("out.json").display().to_string();
     let out = dir.path().join("out.glb");
     let out_s = out.display().to_string();
     let cases: Vec<(Vec<&str>, &str)> = vec![
@@ -238,6 +266,28 @@ fn bad_input_fails_cleanly_without_output() {
         ),
         (vec!["animate", &not_audio, "-o", &out_s], "--phones"),
         (
+            vec![
+                "animate",
+                &one_sample,
+                "--model",
+                &tiny_model,
+                "-o",
+                &out_json,
+            ],
+            "too few for one motion frame",
+        ),
+        (
+            vec![
+                "animate",
+                &good_wav,
+                "--model",
+                &corrupt_model,
+                "-o",
+                &out_json,
+            ],
+            "not a valid safetensors file",
+        ),
+        (
             vec!["animate", "--model", "no_such_model", "-o", "out.npy"],
             "SPEECH",
         ),
@@ -266,6 +316,7 @@ fn bad_input_fails_cleanly_without_output() {
         );
         assert!(!stderr.contains("panicked"), "{args:?} panicked: {stderr}");
         assert!(!out.exists(), "{args:?} left {out:?}");
+        assert!(!Path::new(&out_json).exists(), "{args:?} left {out_json}");
     }
     let leftovers: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
