@@ -384,11 +384,15 @@ class MotionDataset(torch.utils.data.Dataset):
         item["mel_offset"] = 0
         t = item["motion"].shape[0]
         crop = self.cfg.crop_frames
-        if self.train and crop and t > crop:
-            align = crop_alignment(self.cfg.fps)
-            g = torch.Generator().manual_seed(((self.seed * 1_000_003 + self.epoch) * 1_000_003 + i) % (2**31))
-            start = int(torch.randint(0, (t - crop) // align + 1, (1,), generator=g)) * align
-            item = self.crop(item, start, crop)
+        if self.train and crop:
+            # Every training item goes through `crop` (utterances shorter than the crop whole, from
+            # frame 0), so that all items of a batch carry the same mel context offset.
+            start = 0
+            if t > crop:
+                align = crop_alignment(self.cfg.fps)
+                g = torch.Generator().manual_seed(((self.seed * 1_000_003 + self.epoch) * 1_000_003 + i) % (2**31))
+                start = int(torch.randint(0, (t - crop) // align + 1, (1,), generator=g)) * align
+            item = self.crop(item, start, min(crop, t))
         return item
 
     def crop(self, item: dict, start: int, length: int) -> dict:

@@ -95,3 +95,23 @@ def test_collate_pads_and_training_crops_are_deterministic(corpus_dir):
     assert batch["motion"].shape[1] == max(t0, t1)
     short = 0 if t0 < t1 else 1
     assert (batch["motion"][short, min(t0, t1):] == 0).all()
+
+
+def test_training_batches_mix_utterances_shorter_and_longer_than_the_crop(corpus_dir):
+    # Synthetic utterances are 2 s (60 frames): a crop of 45 frames cuts them, one of 90 does
+    # not. Real corpora mix both in one batch; every training item must carry the same offset.
+    c = Corpus(DataConfig(root=str(corpus_dir), crop_frames=45))
+    long_items = MotionDataset(c, "train", train=True)
+    c_short = Corpus(DataConfig(root=str(corpus_dir), crop_frames=90))
+    short_items = MotionDataset(c_short, "train", train=True)
+    cut, whole = long_items[0], short_items[1]
+    t = short_items.load(1)["motion"].shape[0]
+    assert cut["motion"].shape[0] == 45 and 45 < t < 90 and whole["motion"].shape[0] == t
+    assert cut["mel_offset"] == whole["mel_offset"] > 0
+    batch = collate([cut, whole])
+    assert batch["motion"].shape == (2, t, 52)
+    g = FrameGather(8, 2, 30)
+    full = short_items.load(1)
+    direct = g(full["mel"][None], t)[0]
+    via_crop = g(whole["mel"][None], t, offset=whole["mel_offset"])[0]
+    assert torch.equal(direct, via_crop)
