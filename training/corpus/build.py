@@ -243,6 +243,10 @@ def build(out: Path, hours: float, seed: int, jobs: int = 2, facetalk_bin: str |
         h = load_head(glb or DEFAULT_GLB)
         names = h.names
         np.save(out / "templates.npy", h.template())
+        # The evaluation head (training/facetalk_train/evaluate.py): the rig and its regions.
+        np.savez(out / "rig.npz", neutral=h.template(),
+                 deltas=h.deltas.reshape(len(names), -1, 3).astype(np.float32), names=np.array(names))
+        shutil.copyfile(regions or DEFAULT_REGIONS, out / "regions.json")
     cfg = {"out": str(out), "bin": str(binary) if binary else None, "vertices": vertices,
            "no_motion": no_motion, "glb": str(glb or DEFAULT_GLB),
            "regions": str(regions or DEFAULT_REGIONS), "names": names}

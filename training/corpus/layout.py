@@ -6,6 +6,8 @@
       vertices_npy/<speaker>_<seq>.npy   (T, V*3) default-head positions (float32, or float16)
       phones/<speaker>_<seq>.tsv         the engine's phone timings as given to the animator
       templates.npy                      (V, 3) float32 neutral default head (one for all speakers)
+      rig.npz, regions.json              the default head's rig (neutral, deltas [52, V, 3], names)
+                                         and vertex regions, for evaluation
       manifest.jsonl                     one JSON object an utterance (see MANIFEST_FIELDS)
       splits.json                        {"train": [ids], "val": [...], "test": [...], "test_voices": [...]}
       meta.json                          fps, blendshape names, vertex count, voices, styles, held-out sets

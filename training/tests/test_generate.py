@@ -79,6 +79,10 @@ def test_tiny_generation_with_animator(tmp, monkeypatch):
     from training.corpus import head
     regions = checks.load_regions(head.DEFAULT_REGIONS)
     assert c.template().shape == (head.load().n_vertices, 3)
+    with np.load(out / "rig.npz") as rig:  # the evaluation head, for facetalk_train.evaluate
+        assert rig["deltas"].shape == (52, head.load().n_vertices, 3)
+        assert list(rig["names"]) == head.load().names
+    assert (out / "regions.json").read_text() == head.DEFAULT_REGIONS.read_text()
     items = []
     for uid in c.ids():
         u = c[uid]
