@@ -14,6 +14,7 @@ use facetalk_core::{Tensor, Weights};
 use super::config::{LogMelEncoderConfig, Wav2Vec2EncoderConfig};
 use super::layers::{EncoderLayer, LN_EPS, alibi_slopes, key_range};
 use crate::models::ModelError;
+use crate::models::audio::{ClipNormalization, normalize_clip};
 use crate::models::layers::{LayerNorm, Linear};
 use crate::models::wav2vec2::Wav2Vec2Model;
 
@@ -114,24 +115,6 @@ pub struct Wav2Vec2Output {
     pub hidden: Tensor,
 }
 
-/// `(x − mean)/sqrt(var + eps)` over the clip (population variance) as PyTorch computes it on
-/// `float32`: the mean and variance rounded to `f32`, `var + eps` and the square root in `f32`.
-/// (The peers' [`crate::models::audio::normalize`] follows NumPy instead.)
-pub fn normalize_clip(samples: &[f32], eps: f64) -> Vec<f32> {
-    if samples.is_empty() {
-        return Vec::new();
-    }
-    let n = samples.len() as f64;
-    let mean = samples.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
-    let var = samples
-        .iter()
-        .map(|&v| (f64::from(v) - mean).powi(2))
-        .sum::<f64>()
-        / n;
-    let (mean, denom) = (mean as f32, (var as f32 + eps as f32).sqrt());
-    samples.iter().map(|&v| (v - mean) / denom).collect()
-}
-
 impl Wav2Vec2SpeechEncoder {
     /// Loads `speech_encoder.*` in the Hugging Face layout.
     pub fn load(w: &Weights, cfg: &Wav2Vec2EncoderConfig) -> Result<Self, ModelError> {
@@ -154,7 +137,7 @@ impl Wav2Vec2SpeechEncoder {
         num_frames: usize,
     ) -> Result<Wav2Vec2Output, ModelError> {
         let normalized_audio = if self.do_normalize {
-            normalize_clip(samples, self.normalize_eps)
+            normalize_clip(samples, self.normalize_eps, ClipNormalization::Torch)
         } else {
             samples.to_vec()
         };
