@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use super::ImportError;
-use crate::mesh::{Material, Mesh, Submesh};
+use crate::mesh::{Material, Mesh};
 
 /// Loads an OBJ file as a mesh whose vertices keep the file's `v` order, so per-vertex offsets (a
 /// model's output) line up with them. Polygons are triangulated by `tobj`; UVs and materials are not
@@ -66,21 +66,12 @@ pub fn load_obj_mesh(path: impl AsRef<Path>) -> Result<Mesh, ImportError> {
             "the file has vertices but no faces",
         ));
     }
-    let mut mesh = Mesh {
+    Mesh::from_triangles(
         positions,
-        normals: Vec::new(),
-        uvs: None,
-        colors: None,
-        submeshes: vec![Submesh {
-            material: 0,
-            indices,
-        }],
-        materials: vec![Material::new("skin", [0.8, 0.62, 0.52, 1.0], 0.6)],
-    };
-    mesh.recompute_normals();
-    mesh.validate()
-        .map_err(|e| ImportError::invalid(path, e.0))?;
-    Ok(mesh)
+        indices,
+        Material::new("skin", [0.8, 0.62, 0.52, 1.0], 0.6),
+    )
+    .map_err(|e| ImportError::invalid(path, e.0))
 }
 
 /// The `v x y z` lines of an OBJ file, in file order.
