@@ -31,6 +31,11 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+mod common;
+
+use common::{
+    arg, list, load_average, machine, process_cpu_seconds, repo_root, run_json, status_kib,
+};
 use facetalk_core::Tensor;
 use facetalk_core::ops::InvariantLinear;
 use facetalk_infer::audio::load_audio_16k;
@@ -38,46 +43,6 @@ use facetalk_infer::models::two_stage::{Animation, TwoStageModel};
 use serde_json::{Value, json};
 
 const SAMPLE_RATE: usize = 16000;
-
-fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// `--name value` from `args`.
-fn arg(args: &[String], name: &str) -> Option<String> {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1).cloned())
-}
-
-fn list(args: &[String], name: &str, default: &str) -> Vec<f64> {
-    arg(args, name)
-        .unwrap_or_else(|| default.into())
-        .split(',')
-        .map(|v| v.trim().parse().expect("a comma-separated list of numbers"))
-        .collect()
-}
-
-fn status_kib(field: &str) -> u64 {
-    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix(field))
-        .and_then(|v| v.split_whitespace().next()?.parse().ok())
-        .unwrap_or(0)
-}
-
-/// CPU time of this process (all threads) in seconds, from `/proc/self/task/*/schedstat`.
-fn process_cpu_seconds() -> f64 {
-    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
-        return f64::NAN;
-    };
-    tasks
-        .filter_map(|t| std::fs::read_to_string(t.ok()?.path().join("schedstat")).ok())
-        .filter_map(|s| s.split_whitespace().next()?.parse::<f64>().ok())
-        .sum::<f64>()
-        / 1e9
-}
 
 /// CPU time of the calling thread in seconds.
 fn thread_cpu_seconds() -> f64 {
@@ -167,20 +132,6 @@ fn child(args: &[String]) {
     result["rss_before_kib"] = json!(rss_before);
     result["hwm_kib"] = json!(status_kib("VmHWM:"));
     println!("{result}");
-}
-
-fn run_child(exe: &Path, args: &[&str]) -> Value {
-    let out = Command::new(exe)
-        .args(args)
-        .output()
-        .expect("the benchmark child");
-    assert!(
-        out.status.success(),
-        "child {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
-    serde_json::from_str(text.lines().last().unwrap_or("")).expect("the child's JSON line")
 }
 
 fn python() -> PathBuf {
@@ -301,26 +252,6 @@ fn filled(len: usize, seed: f32) -> Vec<f32> {
         .collect()
 }
 
-fn machine() -> String {
-    let cpu = std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|c| {
-            c.lines().find_map(|l| {
-                l.strip_prefix("model name")
-                    .map(|v| v.trim_start_matches([' ', '\t', ':']).to_string())
-            })
-        })
-        .unwrap_or_else(|| "unknown CPU".into());
-    let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
-    format!("{cpu}, {cores} vCPUs")
-}
-
-fn load_average() -> String {
-    std::fs::read_to_string("/proc/loadavg")
-        .map(|l| l.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
-        .unwrap_or_else(|_| "?".into())
-}
-
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.iter().any(|a| a == "--child") {
@@ -439,7 +370,7 @@ fn main() {
             };
             let secs = s.to_string();
             let threads_text = t.to_string();
-            let r = run_child(
+            let r = run_json(
                 &exe,
                 &[
                     "--child",
@@ -516,7 +447,7 @@ fn main() {
         let threads_text = t.to_string();
         let secs = stream_seconds.to_string();
         let chunk_text = chunk.to_string();
-        let r = run_child(
+        let r = run_json(
             &exe,
             &[
                 "--child",
