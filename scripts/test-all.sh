@@ -19,6 +19,7 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 echo "== cargo test"
 cargo test --workspace --locked
 
+# The corpus generator's tests drive the CLI that `cargo test` just built for its own CLI tests
+# (a separate `cargo build -p facetalk-infer` resolves other features and rebuilds, ~2 min).
 echo "== pytest training/ (corpus generator, which drives target/debug/facetalk; converter; training)"
-cargo build --locked -q -p facetalk-infer --bin facetalk
-"${PYTHON:-python3}" -m pytest -q training/
+FACETALK_BIN="${CARGO_TARGET_DIR:-$PWD/target}/debug/facetalk" "${PYTHON:-python3}" -m pytest -q training/
