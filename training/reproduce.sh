@@ -5,7 +5,9 @@
 # Usage: training/reproduce.sh [CORPUS_DIR] [--set KEY=VALUE ...]
 #   CORPUS_DIR  the issue-3 corpus (default training/data/corpus); it must hold rig.npz (the
 #               evaluation head's rig) and regions.json (lips, upper_face, lip_upper, lip_lower).
-#               Missing: built with `python -m training.corpus.build --hours 3.1 --seed 1`
+#               Missing: built with `python -m training.corpus.build --hours 3.1 --seed 1
+#               --vertices float16` (vertices are 3.3 GB an hour in float16, read per item from
+#               the memory-mapped files)
 #               (needs the system packages of training/requirements.txt and target/release/facetalk)
 #   --set …     config overrides applied to every training run (e.g. --set train.max_steps=20)
 # Environment: OUT (default training/out), RESULTS (default training/results/ablations.json),
@@ -26,7 +28,7 @@ mkdir -p "$OUT"
 
 if [ ! -f "$CORPUS/manifest.jsonl" ]; then
   [ -x target/release/facetalk ] || cargo build --release -p facetalk-infer
-  time "$PY" -m training.corpus.build --hours 3.1 --seed 1 --jobs 2 --out "$CORPUS" \
+  time "$PY" -m training.corpus.build --hours 3.1 --seed 1 --jobs 2 --vertices float16 --out "$CORPUS" \
     --facetalk-bin target/release/facetalk
 fi
 

@@ -308,11 +308,16 @@ class Corpus:
             return t[speaker]
         return t.get("*")
 
-    def load_motion(self, uid, raw: bool = False) -> np.ndarray:
+    def load_motion(self, uid, raw: bool = False, frames: slice | None = None) -> np.ndarray:
         """``[T, D]`` float32 in model units at ``fps`` (``raw``: ARKit weights as stored, without
-        the seal-fraction encoding)."""
-        m = np.load(self.motion_path(uid)).astype(np.float32)
+        the seal-fraction encoding). ``frames`` selects frames (at ``fps``) before anything is
+        converted: the file is memory-mapped, so only those rows are read, whatever its dtype
+        (float16 vertex corpora stay float16 on disk and in the page cache)."""
+        m = np.load(self.motion_path(uid), mmap_mode="r")
         m = m.reshape(m.shape[0], -1)[:: self.cfg.source_fps // self.cfg.fps]
+        if frames is not None:
+            m = m[frames]
+        m = np.array(m, dtype=np.float32)  # a copy: the mapped file is read-only
         if self.cfg.motion_space == "arkit52":
             if self._column_order is not None:
                 m = m[:, self._column_order]
@@ -321,6 +326,12 @@ class Corpus:
         else:
             m = m - self.template(self.by_id[uid].speaker).reshape(1, -1)
         return np.ascontiguousarray(m * self.cfg.motion_scale, dtype=np.float32)
+
+    def motion_frames(self, uid) -> int:
+        """Frames of ``uid``'s motion at ``fps``, read from the file's header."""
+        stored = np.load(self.motion_path(uid), mmap_mode="r").shape[0]
+        step = self.cfg.source_fps // self.cfg.fps
+        return -(-stored // step)
 
     def load_vertices(self, uid) -> np.ndarray | None:
         """Ground-truth positions ``[T, V, 3]`` at ``fps`` if the corpus has them."""
@@ -356,7 +367,12 @@ def crop_alignment(fps: int, feature_rate: int = fe.FEATURE_RATE) -> int:
 class MotionDataset(torch.utils.data.Dataset):
     """Items of one split: ``motion [T, D]``, ``mel [M, n_mels]`` (normalised log-mel of the whole
     utterance), optionally ``audio [N]``, ``style`` index. Cropped when ``crop_frames`` is set
-    and ``train`` is true (deterministic in ``seed``, epoch and index)."""
+    and ``train`` is true (deterministic in ``seed``, epoch and index).
+
+    Features and ARKit motion are cached in memory after the first read. Vertex motion is not:
+    at V·3 values a frame it would not fit (3 h of the default head is 19 GB in float32), so each
+    item reads just its frames from the memory-mapped file (``Corpus.load_motion(frames=…)``),
+    and the processes of a DDP run share the page cache."""
 
     def __init__(self, corpus: Corpus, split: str, train: bool = False, seed: int = 0, default_style: int = 0):
         self.corpus, self.cfg = corpus, corpus.cfg
@@ -364,6 +380,7 @@ class MotionDataset(torch.utils.data.Dataset):
         self.train, self.seed, self.epoch = train, seed, 0
         self.frontend = fe.FrontEndConfig(**self.cfg.frontend)
         self.default_style = default_style
+        self.mapped_motion = self.cfg.motion_space == "vertices"
         self._cache = {}
 
     def __len__(self):
@@ -375,8 +392,11 @@ class MotionDataset(torch.utils.data.Dataset):
     def load(self, i: int) -> dict:
         if i not in self._cache:
             u = self.utterances[i]
-            motion = torch.from_numpy(self.corpus.load_motion(u.id))
-            item = {"id": u.id, "motion": motion, "style": self.corpus.style_index(u.style, self.default_style)}
+            item = {"id": u.id, "style": self.corpus.style_index(u.style, self.default_style)}
+            if self.mapped_motion:
+                item["frames"] = self.corpus.motion_frames(u.id)
+            else:
+                item["motion"] = torch.from_numpy(self.corpus.load_motion(u.id))
             if self.cfg.needs_mel or self.cfg.needs_audio:
                 audio = self.corpus.load_audio(u.id)
                 if self.cfg.needs_mel:
@@ -389,23 +409,28 @@ class MotionDataset(torch.utils.data.Dataset):
     def __getitem__(self, i: int) -> dict:
         item = dict(self.load(i))
         item["mel_offset"] = 0
-        t = item["motion"].shape[0]
+        t = item.pop("frames") if self.mapped_motion else item["motion"].shape[0]
+        start, length = 0, t
         crop = self.cfg.crop_frames
         if self.train and crop:
             # Every training item goes through `crop` (utterances shorter than the crop whole, from
             # frame 0), so that all items of a batch carry the same mel context offset.
-            start = 0
             if t > crop:
                 align = crop_alignment(self.cfg.fps)
                 g = torch.Generator().manual_seed(((self.seed * 1_000_003 + self.epoch) * 1_000_003 + i) % (2**31))
                 start = int(torch.randint(0, (t - crop) // align + 1, (1,), generator=g)) * align
-            item = self.crop(item, start, min(crop, t))
+            length = min(crop, t)
+            item = self.crop(item, start, length)
+        if self.mapped_motion:
+            frames = slice(start, start + length)
+            item["motion"] = torch.from_numpy(self.corpus.load_motion(item["id"], frames=frames))
         return item
 
     def crop(self, item: dict, start: int, length: int) -> dict:
         fps, rate = self.cfg.fps, fe.FEATURE_RATE
         out = dict(item)
-        out["motion"] = item["motion"][start : start + length]
+        if "motion" in item:
+            out["motion"] = item["motion"][start : start + length]
         if "mel" in item:
             ctx = self.cfg.mel_context
             m0 = start * rate // fps

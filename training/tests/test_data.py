@@ -59,6 +59,42 @@ def test_vocaset_layout(vocaset_dir):
     assert item["mel"].shape[1] == 80 and item["motion"].shape[1] == raw.shape[1]
 
 
+def test_vertex_motion_is_read_per_item_from_mapped_float16_files(vocaset_dir, tmp_path):
+    import shutil
+
+    root = tmp_path / "f16"
+    shutil.copytree(vocaset_dir, root)
+    for path in (root / "vertices_npy").glob("*.npy"):
+        np.save(path, np.load(path).astype(np.float16))
+    cfg = DataConfig(root=str(root), layout="vocaset", motion_space="vertices", crop_frames=9)
+    c = Corpus(cfg)
+    u = c.split("train")[0]
+    raw = np.load(c.vertices_path(u.id))
+    assert raw.dtype == np.float16
+    full = c.load_motion(u.id)
+    expected = raw.astype(np.float32)[::2] - c.template(u.speaker).reshape(1, -1)
+    assert full.dtype == np.float32 and np.array_equal(full, expected)
+    assert c.motion_frames(u.id) == full.shape[0] == (raw.shape[0] + 1) // 2
+    assert np.array_equal(c.load_motion(u.id, frames=slice(3, 7)), full[3:7])
+
+    # Training crops and whole validation items read their frames from the mapped file and
+    # equal what the in-memory path gives; the cache keeps no motion.
+    for train in (True, False):
+        mapped = MotionDataset(c, "train", train=train, seed=3)
+        cached = MotionDataset(c, "train", train=train, seed=3)
+        cached.mapped_motion = False
+        assert mapped.mapped_motion
+        for i in range(len(mapped)):
+            a, b = mapped[i], cached[i]
+            assert a.keys() == b.keys()
+            assert torch.equal(a["motion"], b["motion"]) and torch.equal(a["mel"], b["mel"])
+            assert a["mel_offset"] == b["mel_offset"]
+            if train:
+                assert a["motion"].shape[0] == min(9, c.motion_frames(a["id"]))
+        assert not any("motion" in item for item in mapped._cache.values())
+        collate([mapped[i] for i in range(len(mapped))])
+
+
 def test_wav_roundtrip_and_resampler(tmp_path):
     t = np.arange(22050) / 22050
     x = 0.5 * np.sin(2 * np.pi * 440 * t)
