@@ -34,7 +34,6 @@ import resource
 import sys
 import time
 import types
-import wave
 from pathlib import Path
 
 import numpy as np
@@ -43,13 +42,10 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import convert_peer  # noqa: E402
+from facetalk_train.data import VOCASET_TRAIN, read_wav  # noqa: E402
 
 VERTICES = 5023
-SUBJECTS = (
-    "FaceTalk_170728_03272_TA FaceTalk_170904_00128_TA FaceTalk_170725_00137_TA "
-    "FaceTalk_170915_00223_TA FaceTalk_170811_03274_TA FaceTalk_170913_03279_TA "
-    "FaceTalk_170904_03276_TA FaceTalk_170912_03278_TA"
-)
+SUBJECTS = " ".join(VOCASET_TRAIN)
 # FaceFormer's VOCASET arguments (its README: feature_dim 64, period 30, 5023*3 vertices).
 FACEFORMER_ARGS = {
     "dataset": "vocaset",
@@ -177,14 +173,6 @@ def prepare(official_dir: Path, work: Path, seed: int) -> None:
             raise SystemExit(f"convert_peer.py {kind} failed")
 
 
-def read_wav(path: Path) -> np.ndarray:
-    with wave.open(str(path), "rb") as w:
-        if w.getframerate() != 16000 or w.getnchannels() != 1 or w.getsampwidth() != 2:
-            raise SystemExit(f"{path}: expected 16 kHz mono 16-bit PCM")
-        pcm = np.frombuffer(w.readframes(w.getnframes()), dtype="<i2")
-    return pcm.astype(np.float32) / 32768.0
-
-
 def normalised(samples: np.ndarray) -> np.ndarray:
     """Wav2Vec2FeatureExtractor(do_normalize=True): zero mean, unit variance (eps 1e-7)."""
     return ((samples - samples.mean()) / np.sqrt(samples.var() + 1e-7)).astype(np.float32)
@@ -197,7 +185,7 @@ def predict(official_dir: Path, work: Path, model_kind: str, audio_path: Path, t
     torch.set_num_threads(threads)
     official = import_official(official_dir)
     sources = work / "official"
-    n_subjects = len(SUBJECTS.split())
+    n_subjects = len(VOCASET_TRAIN)
     if model_kind == "faceformer":  # as demo.py loads it
         model = official.faceformer.Faceformer(
             argparse.Namespace(device="cpu", **FACEFORMER_ARGS))
@@ -210,7 +198,10 @@ def predict(official_dir: Path, work: Path, model_kind: str, audio_path: Path, t
     model.eval()
     template = torch.FloatTensor(np.load(sources / "template.npy").reshape(1, -1))
     one_hot = torch.FloatTensor(np.eye(n_subjects)[0].reshape(1, -1))
-    audio = torch.FloatTensor(normalised(read_wav(audio_path)).reshape(1, -1))
+    samples, rate = read_wav(audio_path)
+    if rate != 16000:
+        raise SystemExit(f"{audio_path}: {rate} Hz, expected 16 kHz")
+    audio = torch.FloatTensor(normalised(samples).reshape(1, -1))
     with torch.no_grad():
         start = time.perf_counter()
         prediction = model.predict(audio, template, one_hot)

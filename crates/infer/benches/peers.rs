@@ -101,8 +101,13 @@ fn write_speech(path: &Path, clip: &[f32], seconds: f64) {
     wav.finalize().expect("writing the benchmark WAV");
 }
 
+/// The official side of the benchmark.
+fn official_script() -> PathBuf {
+    repo_root().join("training/bench_peers.py")
+}
+
 fn run_official(python: &Path, args: &[&str]) -> Value {
-    let script = repo_root().join("training/bench_peers.py");
+    let script = official_script();
     let mut all = vec![script.to_str().expect("a UTF-8 path")];
     all.extend_from_slice(args);
     run_json(python, &all)
@@ -158,7 +163,7 @@ fn main() {
         );
         std::fs::create_dir_all(&work).expect("the work folder");
         let status = Command::new(&python)
-            .arg(repo_root().join("training/bench_peers.py"))
+            .arg(official_script())
             .args(["prepare", "--official", official_text, "--work", work_text])
             .status()
             .expect("the official Python");
