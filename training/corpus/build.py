@@ -130,6 +130,27 @@ def batches(items: list[dict], size: int = 8) -> list[list[dict]]:
     return out
 
 
+def probe_voices(voices: list[tuple[str, str, str]], workdir: Path) -> None:
+    """Synthesises one short sentence with each planned ``(voice, engine, engine_voice)``, so that
+    a voice its engine lacks (a festival voice package not installed) stops the build before any
+    work instead of leaving a corpus without that voice's hours."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    failed = []
+    try:
+        for name, engine, engine_voice in voices:
+            job = engines.Job(text="Hello there.", voice=engine_voice, key=f"probe_{name}")
+            try:
+                engines.get(engine).synthesize([job], workdir)
+            except Exception as e:  # noqa: BLE001 - every failure is reported below, by voice
+                failed.append(f"{name} ({engine} voice {engine_voice!r}): {str(e).strip()[-300:]}")
+    finally:
+        shutil.rmtree(workdir, ignore_errors=True)
+    if failed:
+        raise engines.EngineMissing(
+            "voices that cannot synthesise (install the packages in training/requirements.txt, "
+            "or leave them out with --voices):\n  " + "\n  ".join(failed))
+
+
 # --------------------------------------------------------------------------------------------
 # Worker
 # --------------------------------------------------------------------------------------------
@@ -237,6 +258,7 @@ def build(out: Path, hours: float, seed: int, jobs: int = 2, facetalk_bin: str |
     missing = sorted({it["engine"] for it in items if not engines.available(it["engine"])})
     if missing:
         raise engines.EngineMissing(f"engines not installed: {', '.join(missing)}")
+    probe_voices(sorted({(it["voice"], it["engine"], it["engine_voice"]) for it in items}), out / ".probe")
     names = None
     if not no_motion:
         from .head import load as load_head

@@ -108,3 +108,21 @@ def test_plan_covers_the_sentences():
     items = build.plan(3.0, 1)
     assert len({it["sentence_id"] for it in items}) >= 1500
     assert len({it["voice"] for it in items}) >= 12
+
+
+def test_a_voice_that_cannot_synthesise_stops_the_build_before_any_work(tmp, monkeypatch):
+    need_engines()
+    real_plan = build.plan
+
+    def plan_with_a_missing_voice(h, s, v):
+        items = real_plan(h, s, v, sentences=SENTS)
+        for it in items:
+            if it["voice"] == "espeak-us-f2":
+                it["engine_voice"] = it["job"]["voice"] = "xx-no-such-voice"
+        return items
+
+    monkeypatch.setattr(build, "plan", plan_with_a_missing_voice)
+    out = tmp / "c"
+    with pytest.raises(engines.EngineMissing, match=r"espeak-us-f2 \(espeak voice 'xx-no-such-voice'\)"):
+        build.build(out, 25 / 3600, seed=3, jobs=2, voices=VOICES, no_motion=True, log=lambda *a: None)
+    assert not (out / "manifest.jsonl").exists() and not (out / ".probe").exists()
