@@ -22,7 +22,8 @@ cut to the shorter length.
   no event occurs.
 
 Output (the issue's format): ``{"<test set>": {"<system>": {"lve_mm", "lve_sq", "fdd",
-"bilabial_closure"}}}``; counts and settings go to ``<out>.meta.json`` beside it.
+"bilabial_closure"}}}``; counts, settings and each system's motion space, look-ahead (ms) and
+training steps go to ``<out>.meta.json`` beside it.
 
     python -m facetalk_train.evaluate --data CORPUS --system two_stage=EXPORT_DIR \\
         --system no_codebook=… --system voca_style=… --system two_stage_vertex=… \\
@@ -41,6 +42,7 @@ import torch
 
 from .data import Corpus, DataConfig
 from .export import load_exported
+from .arkit import decode_seal
 from .inference import animate
 
 BILABIALS = {"p", "b", "m"}
@@ -137,24 +139,64 @@ def closure_hits(pred_gap: np.ndarray, events, closure_mm: float, tolerance: int
 # Running a system over a test set
 
 
-def evaluate_system(model, config: dict, corpus: Corpus, utterances, rig: Rig | None, regions: dict,
+class SpeechSystem:
+    """An exported model: speech → motion in data units (the systems of the results table)."""
+
+    def __init__(self, model, config: dict, default_style: int = 0):
+        self.model, self.config, self.default_style = model, config, default_style
+        self.name, self.motion_space, self.fps = config["system"], config["motion_space"], config["fps"]
+
+    def predict(self, corpus: Corpus, u) -> np.ndarray:
+        styles = self.config["styles"]
+        style = styles.index(u.style) if u.style in styles else self.default_style
+        return animate(self.model, self.config, corpus.load_audio(u.id), style)
+
+
+class PriorReconstruction:
+    """A stage-1 checkpoint's reconstruction of the ground-truth motion (encode → quantize → decode,
+    no speech): the error the codebook and prior decoder alone leave, the floor under a two-stage
+    model that uses this prior."""
+
+    def __init__(self, checkpoint):
+        from .engine import load_checkpoint
+        from .models.vqvae import VQVAE, VQVAEConfig
+
+        state = load_checkpoint(checkpoint)
+        self.model = VQVAE(VQVAEConfig(**state["model_config"])).eval()
+        self.model.load_state_dict(state["model"])
+        self.data = dict(state["config"].get("data", {}))
+        self.name, self.motion_space = "vqvae", self.data.get("motion_space", "arkit52")
+        self.fps = int(self.data.get("fps", 30))
+        self._corpus: Corpus | None = None
+
+    def predict(self, corpus: Corpus, u) -> np.ndarray:
+        if self._corpus is None:  # the evaluation corpus read with the prior's own data settings
+            fields = {k: v for k, v in self.data.items() if k in DataConfig.__dataclass_fields__}
+            self._corpus = Corpus(DataConfig(**{**fields, "root": corpus.cfg.root, "crop_frames": None}))
+        c = self._corpus
+        motion = torch.from_numpy(c.load_motion(u.id))[None]
+        recon = self.model(motion)[0][0].numpy() / c.cfg.motion_scale
+        return decode_seal(recon) if c.cfg.motion_space == "arkit52" and c.cfg.mouth_close == "seal_fraction" else recon
+
+
+def evaluate_system(system, corpus: Corpus, utterances, rig: Rig | None, regions: dict,
                     unit_to_mm: float = 1000.0, closure_mm: float = 1.0, tolerance_frames: int = 1,
-                    max_closure_s: float = 0.5, default_style: int = 0) -> dict:
-    fps = config["fps"]
+                    max_closure_s: float = 0.5) -> dict:
+    """The metrics of one ``SpeechSystem`` or ``PriorReconstruction`` on ``utterances``."""
+    fps = system.fps
     lips, upper = regions["lips"], regions["upper_face"]
     arcs = regions.get("lip_upper"), regions.get("lip_lower")
     errors, sq_errors, fdd_terms, hits = [], [], [], []
     for u in utterances:
-        style = config["styles"].index(u.style) if u.style in config["styles"] else default_style
-        pred = animate(model, config, corpus.load_audio(u.id), style)
+        pred = system.predict(corpus, u)
         gt = corpus.load_vertices(u.id)
         if gt is None:
             if rig is None:
                 raise ValueError("no vertices_npy and no rig: cannot evaluate")
             gt = rig.deform(corpus.load_motion(u.id, raw=True) / corpus.cfg.motion_scale)
-        if config["motion_space"] == "arkit52":
+        if system.motion_space == "arkit52":
             if rig is None:
-                raise ValueError(f"{config['system']}: an arkit52 model needs --rig")
+                raise ValueError(f"{system.name}: an arkit52 model needs --rig")
             pred_v, template = rig.deform(pred), rig.neutral
         else:
             template = corpus.template(u.speaker)
@@ -183,17 +225,30 @@ def evaluate_system(model, config: dict, corpus: Corpus, utterances, rig: Rig | 
 
 
 def evaluate(systems: dict, data_cfg: DataConfig, test_sets: dict, rig: Rig | None, regions: dict,
-             out: Path | None = RESULTS, max_utterances: int | None = None, **kw) -> dict:
-    """``systems``: name → exported directory (or a ``(model, config)`` pair)."""
+             out: Path | None = RESULTS, max_utterances: int | None = None, priors: dict | None = None,
+             **kw) -> dict:
+    """``systems``: name → exported directory (or a ``(model, config)`` pair); ``priors``: name →
+    stage-1 checkpoint, evaluated as ``PriorReconstruction``."""
     corpus = Corpus(data_cfg)
-    results, meta = {}, {"settings": dict(kw), "counts": {}}
-    loaded = {name: (load_exported(s) if isinstance(s, (str, Path)) else s) for name, s in systems.items()}
+    results, meta = {}, {"settings": dict(kw), "counts": {}, "systems": {}}
+    loaded = {}
+    for name, s in systems.items():
+        model, config = load_exported(s) if isinstance(s, (str, Path)) else s
+        loaded[name] = SpeechSystem(model, config)
+        meta["systems"][name] = {
+            "motion_space": config["motion_space"],
+            "lookahead_ms": (config.get("lookahead") or {}).get("total_ms"),
+            "steps": (config.get("training") or {}).get("steps"),
+        }
+    for name, checkpoint in (priors or {}).items():
+        loaded[name] = PriorReconstruction(checkpoint)
+        meta["systems"][name] = {"motion_space": loaded[name].motion_space, "prior_reconstruction": True}
     for set_name, split in test_sets.items():
         utts = corpus.split(split)[: max_utterances or None]
         results[set_name], meta["counts"][set_name] = {}, {}
-        for name, (model, config) in loaded.items():
+        for name, system in loaded.items():
             with torch.no_grad():
-                r = evaluate_system(model, config, corpus, utts, rig, regions, **kw)
+                r = evaluate_system(system, corpus, utts, rig, regions, **kw)
             meta["counts"][set_name][name] = r.pop("_counts")
             results[set_name][name] = r
     if out is not None:
@@ -208,7 +263,9 @@ def main():
     p = argparse.ArgumentParser(description="LVE / FDD / bilabial closure of exported systems.")
     p.add_argument("--data", required=True, help="corpus root")
     p.add_argument("--data-config", help="JSON with DataConfig fields (layout, file names, …)")
-    p.add_argument("--system", action="append", required=True, metavar="NAME=DIR")
+    p.add_argument("--system", action="append", default=[], metavar="NAME=DIR", help="an exported model")
+    p.add_argument("--prior", action="append", default=[], metavar="NAME=CHECKPOINT",
+                   help="a stage-1 checkpoint: its reconstruction of the ground truth (the codebook's floor)")
     p.add_argument("--test-set", action="append", metavar="NAME=SPLIT", help="default: test_sentences=test, test_voices=test_voices")
     p.add_argument("--rig", help="rig.npz of the evaluation head (default: <data>/rig.npz if present)")
     p.add_argument("--regions", help="regions.json with lips, upper_face, lip_upper, lip_lower (default: <data>/regions.json)")
@@ -218,6 +275,8 @@ def main():
     p.add_argument("--out", default=str(RESULTS))
     p.add_argument("--threads", type=int, default=1, help="torch threads (more are slower on a busy CPU)")
     a = p.parse_args()
+    if not a.system and not a.prior:
+        p.error("give at least one --system or --prior")
     torch.set_num_threads(a.threads)
     dc = json.loads(Path(a.data_config).read_text()) if a.data_config else {}
     dc["root"] = a.data
@@ -230,7 +289,8 @@ def main():
     regions = json.loads(Path(a.regions or root / "regions.json").read_text())
     systems = dict(s.split("=", 1) for s in a.system)
     test_sets = dict(s.split("=", 1) for s in a.test_set) if a.test_set else DEFAULT_TEST_SETS
-    res = evaluate(systems, data_cfg, test_sets, rig, regions, Path(a.out), a.max_utterances,
+    priors = dict(s.split("=", 1) for s in a.prior)
+    res = evaluate(systems, data_cfg, test_sets, rig, regions, Path(a.out), a.max_utterances, priors,
                    unit_to_mm=a.unit_to_mm, closure_mm=a.closure_mm)
     print(json.dumps(res, indent=2, sort_keys=True))
 

@@ -61,3 +61,21 @@ def test_ablations_json(trained, corpus_dir, tmp_path):
             assert metrics["lve_mm"] > 0 and metrics["lve_sq"] > 0
     meta = json.loads(out.with_suffix(".meta.json").read_text())
     assert meta["counts"]["test_voices"]["two_stage"]["utterances"] == 2
+    assert meta["systems"]["voca_style"]["motion_space"] == "arkit52"
+    assert meta["systems"]["two_stage"]["steps"] == json.loads((tmp_path / "two_stage" / "model.json").read_text())["training"]["steps"]
+    # the tiny encoder: right_frames 2, lookahead_frames 1 at 30 fps
+    assert meta["systems"]["two_stage"]["lookahead_ms"] == pytest.approx(10 * 2 + 25 + 1000 / 30)
+
+
+def test_prior_reconstruction_is_the_floor_of_its_two_stage_model(trained, corpus_dir, tmp_path):
+    # The VQ-VAE reconstructs the ground truth it is given, so its lip error is below that of the
+    # speech-driven model decoding through it; the results name it beside the systems.
+    regions = json.loads((corpus_dir / "regions.json").read_text())
+    systems = {"two_stage": export_checkpoint(trained["two_stage"] / "checkpoint.pt", tmp_path / "two_stage")}
+    res = evaluate(systems, DataConfig(root=str(corpus_dir), crop_frames=None), DEFAULT_TEST_SETS,
+                   Rig.load(corpus_dir / "rig.npz"), regions, out=tmp_path / "r.json", max_utterances=2,
+                   priors={"prior": trained["stage1"] / "checkpoint.pt"})
+    for per_system in res.values():
+        assert 0 < per_system["prior"]["lve_mm"] < per_system["two_stage"]["lve_mm"]
+    meta = json.loads((tmp_path / "r.meta.json").read_text())
+    assert meta["systems"]["prior"] == {"motion_space": "arkit52", "prior_reconstruction": True}
