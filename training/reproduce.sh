@@ -26,20 +26,8 @@ OUT=${OUT:-training/out}                                   # checkpoints and exp
 RESULTS=${RESULTS:-training/results/ablations.json}
 mkdir -p "$OUT"
 
-if [ ! -f "$CORPUS/manifest.jsonl" ]; then
-  [ -x target/release/facetalk ] || cargo build --release -p facetalk-infer
-  time "$PY" -m training.corpus.build --hours 3.1 --seed 1 --jobs 2 --vertices float16 --out "$CORPUS" \
-    --facetalk-bin target/release/facetalk
-fi
-
-stage() {  # stage STAGE CONFIG NAME [overrides]
-  local s=$1 c=$2 n=$3; shift 3
-  echo "== $n ($s, training/configs/$c.json) — log: $OUT/$n.log"
-  "$PY" -m "facetalk_train.train_$s" --config "training/configs/$c.json" --out "$OUT/$n" \
-    --set "data.root=$CORPUS" --set "stage1_checkpoint=$OUT/${STAGE1:-stage1_arkit}/best.pt" "$@" \
-    > "$OUT/$n.log" 2>&1 || { echo "$n failed: see $OUT/$n.log" >&2; return 1; }
-}
-export_model() { "$PY" -m facetalk_train.export "$OUT/$1/best.pt" "$OUT/export/$1" > /dev/null; }
+. training/pipeline.sh
+build_corpus_if_missing
 
 default_chain() {
   stage stage1 stage1_arkit stage1_arkit "$@"

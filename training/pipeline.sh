@@ -1,0 +1,24 @@
+# Shell functions shared by training/reproduce.sh and training/sweep_lookahead.sh (sourced, not run).
+# They expect PY (the Python), OUT (the output root) and CORPUS (the corpus root) to be set, and
+# PYTHONPATH to include training/.
+
+# stage STAGE CONFIG NAME [--set …]: trains `facetalk_train.train_STAGE` with training/configs/CONFIG.json
+# into $OUT/NAME (log: $OUT/NAME.log); stage 2 runs read the stage-1 checkpoint $OUT/$STAGE1/best.pt.
+stage() {
+  local s=$1 c=$2 n=$3; shift 3
+  echo "== $n ($s, training/configs/$c.json) — log: $OUT/$n.log"
+  "$PY" -m "facetalk_train.train_$s" --config "training/configs/$c.json" --out "$OUT/$n" \
+    --set "data.root=$CORPUS" --set "stage1_checkpoint=$OUT/${STAGE1:-stage1_arkit}/best.pt" "$@" \
+    > "$OUT/$n.log" 2>&1 || { echo "$n failed: see $OUT/$n.log" >&2; return 1; }
+}
+
+# export_model NAME: $OUT/NAME/best.pt → $OUT/export/NAME (model.safetensors + model.json).
+export_model() { "$PY" -m facetalk_train.export "$OUT/$1/best.pt" "$OUT/export/$1" > /dev/null; }
+
+# build_corpus_if_missing: the issue-3 corpus at $CORPUS, built from seed 1 when it has no manifest.
+build_corpus_if_missing() {
+  [ -f "$CORPUS/manifest.jsonl" ] && return 0
+  [ -x target/release/facetalk ] || cargo build --release -p facetalk-infer
+  time "$PY" -m training.corpus.build --hours 3.1 --seed 1 --jobs 2 --vertices float16 --out "$CORPUS" \
+    --facetalk-bin target/release/facetalk
+}
