@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing as mp
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -224,11 +226,25 @@ def evaluate_system(system, corpus: Corpus, utterances, rig: Rig | None, regions
     }
 
 
+# What the forked workers of ``evaluate(jobs > 1)`` read (set before the pool forks).
+_SHARED: dict = {}
+
+
+def _evaluate_task(task: tuple[str, str]) -> dict:
+    set_name, name = task
+    s = _SHARED
+    torch.set_num_threads(1)
+    with torch.no_grad():
+        return evaluate_system(s["systems"][name], s["corpus"], s["utterances"][set_name], s["rig"],
+                               s["regions"], **s["kw"])
+
+
 def evaluate(systems: dict, data_cfg: DataConfig, test_sets: dict, rig: Rig | None, regions: dict,
              out: Path | None = RESULTS, max_utterances: int | None = None, priors: dict | None = None,
-             **kw) -> dict:
+             jobs: int = 1, **kw) -> dict:
     """``systems``: name → exported directory (or a ``(model, config)`` pair); ``priors``: name →
-    stage-1 checkpoint, evaluated as ``PriorReconstruction``."""
+    stage-1 checkpoint, evaluated as ``PriorReconstruction``. ``jobs`` > 1 evaluates the (test set,
+    system) pairs in that many forked processes, one thread each."""
     corpus = Corpus(data_cfg)
     results, meta = {}, {"settings": dict(kw), "counts": {}, "systems": {}}
     loaded = {}
@@ -243,14 +259,21 @@ def evaluate(systems: dict, data_cfg: DataConfig, test_sets: dict, rig: Rig | No
     for name, checkpoint in (priors or {}).items():
         loaded[name] = PriorReconstruction(checkpoint)
         meta["systems"][name] = {"motion_space": loaded[name].motion_space, "prior_reconstruction": True}
-    for set_name, split in test_sets.items():
-        utts = corpus.split(split)[: max_utterances or None]
-        results[set_name], meta["counts"][set_name] = {}, {}
-        for name, system in loaded.items():
+    utterances = {set_name: corpus.split(split)[: max_utterances or None] for set_name, split in test_sets.items()}
+    tasks = [(set_name, name) for set_name in test_sets for name in loaded]
+    _SHARED.update(systems=loaded, corpus=corpus, utterances=utterances, rig=rig, regions=regions, kw=kw)
+    try:
+        if jobs > 1 and len(tasks) > 1:
+            with mp.get_context("fork").Pool(min(jobs, len(tasks))) as pool:
+                scores = pool.map(_evaluate_task, tasks, chunksize=1)
+        else:
             with torch.no_grad():
-                r = evaluate_system(system, corpus, utts, rig, regions, **kw)
-            meta["counts"][set_name][name] = r.pop("_counts")
-            results[set_name][name] = r
+                scores = [evaluate_system(loaded[n], corpus, utterances[t], rig, regions, **kw) for t, n in tasks]
+    finally:
+        _SHARED.clear()
+    for (set_name, name), r in zip(tasks, scores):
+        meta["counts"].setdefault(set_name, {})[name] = r.pop("_counts")
+        results.setdefault(set_name, {})[name] = r
     if out is not None:
         out = Path(out)
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -274,6 +297,8 @@ def main():
     p.add_argument("--max-utterances", type=int)
     p.add_argument("--out", default=str(RESULTS))
     p.add_argument("--threads", type=int, default=1, help="torch threads (more are slower on a busy CPU)")
+    p.add_argument("--jobs", type=int, default=len(os.sched_getaffinity(0)),
+                   help="processes, one (test set, system) pair each at a time (default: the CPUs)")
     a = p.parse_args()
     if not a.system and not a.prior:
         p.error("give at least one --system or --prior")
@@ -291,7 +316,7 @@ def main():
     test_sets = dict(s.split("=", 1) for s in a.test_set) if a.test_set else DEFAULT_TEST_SETS
     priors = dict(s.split("=", 1) for s in a.prior)
     res = evaluate(systems, data_cfg, test_sets, rig, regions, Path(a.out), a.max_utterances, priors,
-                   unit_to_mm=a.unit_to_mm, closure_mm=a.closure_mm)
+                   a.jobs, unit_to_mm=a.unit_to_mm, closure_mm=a.closure_mm)
     print(json.dumps(res, indent=2, sort_keys=True))
 
 

@@ -53,6 +53,9 @@ def test_ablations_json(trained, corpus_dir, tmp_path):
     res = evaluate(systems, DataConfig(root=str(corpus_dir), crop_frames=None), DEFAULT_TEST_SETS,
                    Rig.load(corpus_dir / "rig.npz"), regions, out=out, max_utterances=2)
     assert json.loads(out.read_text()) == res
+    parallel = evaluate(systems, DataConfig(root=str(corpus_dir), crop_frames=None), DEFAULT_TEST_SETS,
+                        Rig.load(corpus_dir / "rig.npz"), regions, out=None, max_utterances=2, jobs=2)
+    assert parallel == res  # forked workers, one (test set, system) pair each
     assert set(res) == {"test_sentences", "test_voices"}
     for per_system in res.values():
         assert set(per_system) == {"two_stage", "no_codebook", "voca_style"}
