@@ -172,7 +172,7 @@ def make_batch(batch: list[dict]) -> list[dict]:
     tmp.mkdir(parents=True, exist_ok=True)
     try:
         eng = engines.get(batch[0]["engine"])
-        results = eng.synthesize([Job(**it["job"]) for it in batch], tmp)
+        results = eng.synthesize([Job(**{**it["job"], "seed": it["seed"]}) for it in batch], tmp)
     except Exception as e:  # noqa: BLE001 - reported per item
         return [{"id": it["id"], "error": f"synthesis: {e}"} for it in batch]
     head = None

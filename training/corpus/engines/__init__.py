@@ -19,6 +19,7 @@ class Job:
     pitch_range: float = 1.0  # intonation range multiplier
     extra: dict = field(default_factory=dict)  # engine-specific (Piper noise scales...)
     key: str = ""  # a file-name-safe id, used for temporary files
+    seed: int = 0  # the engine's own randomness (Piper's VITS noise)
 
 
 @dataclass

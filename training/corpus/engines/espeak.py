@@ -1,11 +1,22 @@
 """espeak-ng through its C library (``libespeak-ng.so.1``, ctypes): synchronous synthesis with
 phoneme events (``espeakINITIALIZE_PHONEME_EVENTS`` | ``..._PHONEME_IPA``). Each event gives a
-phoneme's IPA name and its first sample; a phoneme ends where the next one starts."""
+phoneme's IPA name and its first sample; a phoneme ends where the next one starts.
+
+Isolation: the library carries state from one utterance to the next (the same text came out a
+few samples longer or shorter on a second call), and Piper's phonemizer, a second copy of
+espeak-ng in the same process, changes it too. So ``synthesize`` sends its batch to a fresh
+interpreter (``python -m`` this module), which forks one child per utterance from its pristine
+state: a job's audio depends on the job only.
+"""
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import os
+import pickle
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -144,13 +155,71 @@ def settings(job: Job) -> tuple[int, int, int]:
     return wpm, pitch, prange
 
 
+def forked(fn, *args):
+    """``fn(*args)`` run in a forked child; its result (or its error, re-raised here) comes back
+    pickled through a pipe, and this process's state is left as it was."""
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: never returns into the caller's code
+        status = 1
+        try:
+            os.close(r)
+            try:
+                payload = pickle.dumps((True, fn(*args)))
+            except Exception as e:  # noqa: BLE001 - sent to the parent, which raises it
+                payload = pickle.dumps((False, str(e)))
+            with os.fdopen(w, "wb") as f:
+                f.write(payload)
+            status = 0
+        finally:
+            os._exit(status)
+    os.close(w)
+    with os.fdopen(r, "rb") as f:
+        data = f.read()
+    _, code = os.waitpid(pid, 0)
+    if not data:
+        raise RuntimeError(f"the espeak-ng child process died (wait status {code})")
+    ok, value = pickle.loads(data)
+    if not ok:
+        raise ValueError(value)
+    return value
+
+
+def synth_isolated(requests: list[tuple]) -> tuple[int, list[tuple[np.ndarray, list]]]:
+    """``(text, voice, wpm, pitch, range)`` requests → the library's rate and ``(pcm, events)``
+    each, synthesised by a fresh interpreter running this module (see the module doc)."""
+    package_root = Path(__file__).resolve().parents[__name__.count(".")]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(package_root), os.environ.get("PYTHONPATH")])))
+    r = subprocess.run([sys.executable, "-m", __name__], input=pickle.dumps(requests), capture_output=True, env=env)
+    if r.returncode != 0 or not r.stdout:
+        raise RuntimeError(f"the espeak-ng worker failed (exit {r.returncode}): {r.stderr.decode(errors='replace')[-2000:]}")
+    ok, value = pickle.loads(r.stdout)
+    if not ok:
+        raise ValueError(value)
+    return value
+
+
 def synthesize(jobs: list[Job], workdir: Path) -> list[Result]:
-    es = instance()
+    rate, outputs = synth_isolated([(job.text, job.voice, *settings(job)) for job in jobs])
     results = []
-    for job in jobs:
-        wpm, pitch, prange = settings(job)
-        pcm, events = es.synth(job.text, job.voice, wpm, pitch, prange)
-        audio = to_16k(pcm, es.rate, workdir, job.key or "espeak")
-        segs = parse_events(events, len(pcm), es.rate)
+    for job, (pcm, events) in zip(jobs, outputs):
+        audio = to_16k(pcm, rate, workdir, job.key or "espeak")
+        segs = parse_events(events, len(pcm), rate)
         results.append(Result(audio, tidy(segs, len(audio) / 16000), events_text(events)))
     return results
+
+
+def _worker() -> None:
+    """``python -m`` this module: pickled requests on stdin → pickled ``(True, (rate, outputs))``
+    or ``(False, message)`` on stdout."""
+    requests = pickle.loads(sys.stdin.buffer.read())
+    try:
+        es = instance()
+        reply = (True, (es.rate, [forked(es.synth, *req) for req in requests]))
+    except Exception as e:  # noqa: BLE001 - the parent raises it, naming the voice
+        reply = (False, str(e))
+    sys.stdout.buffer.write(pickle.dumps(reply))
+
+
+if __name__ == "__main__":
+    _worker()

@@ -7,6 +7,11 @@ preceding one, diphthongs and affricates (``a``+``ɪ``, ``t``+``ʃ``) are joined
 folded into the following phone (both measured best against voicing onsets), except after
 punctuation, where they are part of the pause; punctuation and the sentence start/end are silence. Piper has no
 pitch control: the pitch is shifted with sox (duration kept).
+
+Seeded noise: VITS draws its duration and flow noise with ``RandomNormalLike`` nodes, which
+onnxruntime seeds per session, so the same job gave different audio in every run.
+``seeded_noise_inputs`` turns each into a slice of a new graph input, and ``SeededSession`` fills
+those inputs from a generator seeded with the job's seed: a job's audio depends on the job only.
 """
 
 from __future__ import annotations
@@ -28,6 +33,9 @@ STRESS_FOLD = "next"
 SPACE_FOLD = "next"
 
 _VOICES: dict[str, object] = {}
+# The noise inputs' shape: [1, channels, frames] covers the flow (192 channels at 22050/256 frames
+# per second, so up to 95 s of audio per sentence) and the duration predictor (2 × phoneme ids).
+NOISE_SHAPE = (1, 192, 8192)
 
 
 def available() -> bool:
@@ -55,16 +63,65 @@ def load(voice: str = "en_US-joe-medium"):
     # As PiperVoice.load(..., include_alignments=True), with our own session options.
     model = onnx.load(str(joe.model_path()))
     add_alignment_output(model)
+    noise_inputs = seeded_noise_inputs(model)
     opts = onnxruntime.SessionOptions()
     opts.intra_op_num_threads = int(os.environ.get("FACETALK_PIPER_THREADS", "1"))
     opts.inter_op_num_threads = 1
-    session = onnxruntime.InferenceSession(model.SerializeToString(), sess_options=opts,
-                                           providers=["CPUExecutionProvider"])
+    session = SeededSession(onnxruntime.InferenceSession(model.SerializeToString(), sess_options=opts,
+                                                         providers=["CPUExecutionProvider"]), noise_inputs)
     config = PiperConfig.from_dict(json.loads(Path(joe.config_path()).read_text(encoding="utf-8")))
     v = PiperVoice(config=config, session=session, espeak_data_dir=Path(ESPEAK_DATA_DIR),
                    download_dir=Path.cwd())
     _VOICES[voice] = v
     return v
+
+
+def seeded_noise_inputs(model) -> list[str]:
+    """Replaces each ``RandomNormalLike(x)`` of ``model`` (an ``onnx.ModelProto``, edited in place)
+    by ``Slice(noise_k, 0, Shape(x))`` with a new float input ``noise_k`` of ``NOISE_SHAPE``; the
+    input names, in graph order."""
+    from onnx import TensorProto, helper
+
+    g = model.graph
+    names, nodes = [], []
+    for node in g.node:
+        if node.op_type != "RandomNormalLike":
+            nodes.append(node)
+            continue
+        attrs = {a.name: helper.get_attribute_value(a) for a in node.attribute}
+        if attrs.get("mean", 0.0) != 0.0 or attrs.get("scale", 1.0) != 1.0 or attrs.get("dtype", 1) != TensorProto.FLOAT:
+            raise ValueError(f"piper model: {node.name} is not a standard float normal ({attrs})")
+        name = f"noise_{len(names)}"
+        names.append(name)
+        g.input.append(helper.make_tensor_value_info(name, TensorProto.FLOAT, list(NOISE_SHAPE)))
+        g.initializer.append(helper.make_tensor(f"{name}_starts", TensorProto.INT64, [3], [0, 0, 0]))
+        nodes.append(helper.make_node("Shape", [node.input[0]], [f"{name}_shape"], name=f"{name}/Shape"))
+        nodes.append(helper.make_node("Slice", [name, f"{name}_starts", f"{name}_shape"], list(node.output),
+                                      name=f"{name}/Slice"))
+    del g.node[:]
+    g.node.extend(nodes)
+    return names
+
+
+class SeededSession:
+    """An onnxruntime session whose noise inputs are drawn from a generator set by ``reseed``;
+    everything else is the wrapped session's."""
+
+    def __init__(self, session, noise_inputs: list[str]):
+        self.session, self.noise_inputs = session, noise_inputs
+        self.rng = np.random.default_rng(0)
+
+    def reseed(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def run(self, output_names, feed: dict, *args, **kwargs):
+        feed = dict(feed)
+        for name in self.noise_inputs:
+            feed[name] = self.rng.standard_normal(NOISE_SHAPE, dtype=np.float32)
+        return self.session.run(output_names, feed, *args, **kwargs)
+
+    def __getattr__(self, name):
+        return getattr(self.session, name)
 
 
 def fold(tokens: list[tuple[str, int]], stress: str = STRESS_FOLD, space: str = SPACE_FOLD
@@ -169,6 +226,7 @@ def synthesize(jobs: list[Job], workdir: Path) -> list[Result]:
     results = []
     for job in jobs:
         v = load(job.voice)
+        v.session.reseed(job.seed)
         cfg = SynthesisConfig(length_scale=job.stretch,
                               noise_scale=job.extra.get("noise_scale", 0.667),
                               noise_w_scale=job.extra.get("noise_w_scale", 0.8))
