@@ -1,6 +1,10 @@
-# Shell functions shared by training/reproduce.sh and training/sweep_lookahead.sh (sourced, not run).
-# They expect PY (the Python), OUT (the output root) and CORPUS (the corpus root) to be set, and
-# PYTHONPATH to include training/.
+# What training/reproduce.sh and training/sweep_lookahead.sh share (sourced from the repository
+# root, not run): the environment (PY from $PYTHON, PYTHONPATH, OUT, created) and the steps below,
+# which also read CORPUS (the corpus root).
+PY=${PYTHON:-python}
+export PYTHONPATH=training${PYTHONPATH:+:$PYTHONPATH}
+OUT=${OUT:-training/out}                                   # checkpoints and exports
+mkdir -p "$OUT"
 
 # stage STAGE CONFIG NAME [--set …]: trains `facetalk_train.train_STAGE` with training/configs/CONFIG.json
 # into $OUT/NAME (log: $OUT/NAME.log); stage 2 runs read the stage-1 checkpoint $OUT/$STAGE1/best.pt.

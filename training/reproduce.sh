@@ -11,7 +11,9 @@
 #               (needs the system packages of training/requirements.txt and target/release/facetalk)
 #   --set …     config overrides applied to every training run (e.g. --set train.max_steps=20)
 # Environment: OUT (default training/out), RESULTS (default training/results/ablations.json),
-# DEFAULT_ONLY=1 to train and export the default model only (stage 1 + stage 2, ARKit).
+# PRIOR_RESULTS (default training/results/prior_reconstruction.json: the two priors' reconstruction
+# of the ground truth, the floor under their two-stage models), DEFAULT_ONLY=1 to train and export
+# the default model only (stage 1 + stage 2, ARKit).
 #
 # The runs are single-threaded (train.num_threads = 1) and independent chains run side by side:
 # the default model (stage 1 → stage 2), the one-stage ablations (no_codebook → voca_style) and the
@@ -20,12 +22,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 CORPUS=${1:-training/data/corpus}
 [ $# -gt 0 ] && shift
-PY=${PYTHON:-python}
-export PYTHONPATH=training${PYTHONPATH:+:$PYTHONPATH}
-OUT=${OUT:-training/out}                                   # checkpoints and exports
 RESULTS=${RESULTS:-training/results/ablations.json}
-mkdir -p "$OUT"
-
+PRIOR_RESULTS=${PRIOR_RESULTS:-training/results/prior_reconstruction.json}
 . training/pipeline.sh
 build_corpus_if_missing
 
@@ -59,3 +57,5 @@ echo "training: ${SECONDS} s"
 "$PY" -m facetalk_train.evaluate --data "$CORPUS" --out "$RESULTS" \
   --system "two_stage=$OUT/export/two_stage" --system "no_codebook=$OUT/export/no_codebook" \
   --system "voca_style=$OUT/export/voca_style" --system "two_stage_vertex=$OUT/export/two_stage_vertex"
+"$PY" -m facetalk_train.evaluate --data "$CORPUS" --out "$PRIOR_RESULTS" \
+  --prior "stage1_arkit=$OUT/stage1_arkit/best.pt" --prior "stage1_vertex=$OUT/stage1_vertex/best.pt"

@@ -23,14 +23,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 CORPUS=${1:-training/data/corpus}
 [ $# -gt 0 ] && shift
-PY=${PYTHON:-python}
-export PYTHONPATH=training${PYTHONPATH:+:$PYTHONPATH}
-OUT=${OUT:-training/out}
 RESULTS=${RESULTS:-training/results/lookahead.json}
 JOBS=${JOBS:-2}
 export STAGE1=${STAGE1:-stage1_arkit}
-mkdir -p "$OUT"
-
 . training/pipeline.sh
 build_corpus_if_missing
 [ -f "$OUT/$STAGE1/best.pt" ] || stage stage1 stage1_arkit "$STAGE1" "$@"
