@@ -317,7 +317,7 @@ def train_loop(model, cfg: dict, corpus, train_set, ctx: Context, out_dir: Path,
                 rec.update({k: ctx.all_mean(v / n) for k, v in sorted(running.items())})
                 log.write(rec)
                 running = {}
-            if tc.val_every and step % tc.val_every == 0:
+            if tc.val_every and (step % tc.val_every == 0 or step == tc.max_steps):  # the final model too
                 val = validate(wrapped, val_set, ctx, tc.val_max_items)
                 log.write({"step": step, **val})
                 if val.get("val_loss", best) < best:

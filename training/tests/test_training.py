@@ -46,6 +46,18 @@ def test_resume_is_exact(corpus_dir, tmp_path):
     assert all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_the_final_step_is_validated_when_it_is_not_a_multiple_of_val_every(corpus_dir, tmp_path):
+    # 800 steps with val_every 500 used to leave best.pt at step 500 (the vertex prior of the
+    # first results table was that one).
+    cfg = {"seed": 0, "out_dir": str(tmp_path / "s1"), "data": {"root": str(corpus_dir), "crop_frames": 30},
+           "model": TINY_PRIOR, "train": {"batch_size": 4, "lr": 1e-3, "max_steps": 7, "log_every": 5, "val_every": 5}}
+    train_stage1.main(cfg)
+    rows = [json.loads(l) for l in (tmp_path / "s1" / "log.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows if "val_loss" in r] == [5, 7]
+    best = torch.load(tmp_path / "s1" / "best.pt", weights_only=False)
+    assert best["best"] == min(r["val_loss"] for r in rows if "val_loss" in r)
+
+
 def test_causal_frontend_prior_is_fitted_and_exported(corpus_dir, tmp_path):
     from facetalk_train import train_stage2
     from facetalk_train.export import export_checkpoint, load_exported
