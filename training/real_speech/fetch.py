@@ -8,7 +8,8 @@ Writes into ``OUT``: ``downloads/`` (the pinned archives, kept as a cache), ``au
 alignment the source ships, else an automatic pocketsphinx alignment kept in
 ``alignments/<name>.json``; without pocketsphinx only shipped alignments are used) and
 ``manifest.json`` (the usable recordings). Needs sox; the Asterisk recordings need apt-get
-(Debian). A source that cannot be had is reported and left out.
+(Debian), and the Common Voice MP3s need sox built with MP3 support (apt-get install
+libsox-fmt-mp3). A source that cannot be had is reported and left out.
 """
 
 from __future__ import annotations
