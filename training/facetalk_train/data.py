@@ -313,8 +313,7 @@ class Corpus:
         the seal-fraction encoding). ``frames`` selects frames (at ``fps``) before anything is
         converted: the file is memory-mapped, so only those rows are read, whatever its dtype
         (float16 vertex corpora stay float16 on disk and in the page cache)."""
-        m = np.load(self.motion_path(uid), mmap_mode="r")
-        m = m.reshape(m.shape[0], -1)[:: self.cfg.source_fps // self.cfg.fps]
+        m = self._mapped_motion(uid)
         if frames is not None:
             m = m[frames]
         m = np.array(m, dtype=np.float32)  # a copy: the mapped file is read-only
@@ -329,9 +328,12 @@ class Corpus:
 
     def motion_frames(self, uid) -> int:
         """Frames of ``uid``'s motion at ``fps``, read from the file's header."""
-        stored = np.load(self.motion_path(uid), mmap_mode="r").shape[0]
-        step = self.cfg.source_fps // self.cfg.fps
-        return -(-stored // step)
+        return len(self._mapped_motion(uid))
+
+    def _mapped_motion(self, uid) -> np.ndarray:
+        """The stored motion ``[T, D]`` at ``fps``, memory-mapped (nothing read yet), as stored."""
+        m = np.load(self.motion_path(uid), mmap_mode="r")
+        return m.reshape(m.shape[0], -1)[:: self.cfg.source_fps // self.cfg.fps]
 
     def load_vertices(self, uid) -> np.ndarray | None:
         """Ground-truth positions ``[T, V, 3]`` at ``fps`` if the corpus has them."""
