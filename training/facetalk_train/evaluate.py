@@ -36,7 +36,7 @@ import argparse
 import json
 import multiprocessing as mp
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -166,15 +166,13 @@ class PriorReconstruction:
         state = load_checkpoint(checkpoint)
         self.model = VQVAE(VQVAEConfig(**state["model_config"])).eval()
         self.model.load_state_dict(state["model"])
-        self.data = dict(state["config"].get("data", {}))
-        self.name, self.motion_space = "vqvae", self.data.get("motion_space", "arkit52")
-        self.fps = int(self.data.get("fps", 30))
+        self.data = DataConfig(**state["config"].get("data", {}))  # as the training run resolved it
+        self.name, self.motion_space, self.fps = "vqvae", self.data.motion_space, self.data.fps
         self._corpus: Corpus | None = None
 
     def predict(self, corpus: Corpus, u) -> np.ndarray:
         if self._corpus is None:  # the evaluation corpus read with the prior's own data settings
-            fields = {k: v for k, v in self.data.items() if k in DataConfig.__dataclass_fields__}
-            self._corpus = Corpus(DataConfig(**{**fields, "root": corpus.cfg.root, "crop_frames": None}))
+            self._corpus = Corpus(replace(self.data, root=corpus.cfg.root, crop_frames=None))
         c = self._corpus
         motion = torch.from_numpy(c.load_motion(u.id))[None]
         recon = self.model(motion)[0][0].numpy() / c.cfg.motion_scale
