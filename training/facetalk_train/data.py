@@ -31,6 +31,7 @@ import hashlib
 import io
 import json
 import math
+import os
 import pickle
 import struct
 from dataclasses import asdict, dataclass, field
@@ -40,6 +41,7 @@ import numpy as np
 import torch
 
 from . import features as fe
+from . import whisper
 from .arkit import ARKIT_NAMES, canonical_index, encode_seal
 
 # FaceFormer/CodeTalker's VOCASET split (subjects; sentences 1–40 train, 21–40 val/test).
@@ -384,6 +386,7 @@ class MotionDataset(torch.utils.data.Dataset):
         self.default_style = default_style
         self.mapped_motion = self.cfg.motion_space == "vertices"
         self._cache = {}
+        self._features_key = None
 
     def __len__(self):
         return len(self.utterances)
@@ -402,11 +405,35 @@ class MotionDataset(torch.utils.data.Dataset):
             if self.cfg.needs_mel or self.cfg.needs_audio:
                 audio = self.corpus.load_audio(u.id)
                 if self.cfg.needs_mel:
-                    item["mel"] = fe.features(torch.from_numpy(audio), self.frontend)
+                    # The Whisper front end's positions cycle every 30 s: training utterances
+                    # are encoded at a phase of their own, so the adapter sees every position.
+                    phase = whisper.utterance_phase(u.id) if self.train and self.frontend.type == "whisper" else 0
+                    item["mel"] = self.features(u.id, audio, phase)
                 if self.cfg.needs_audio:
                     item["audio"] = torch.from_numpy(audio)
             self._cache[i] = item
         return self._cache[i]
+
+    def features(self, uid: str, audio: np.ndarray, phase: int) -> torch.Tensor:
+        """The front end's features of one utterance. The Whisper front end's are also kept on
+        disk (``<root>/cache/whisper-<config hash>/<uid>-<phase>.npy``, float32, written
+        atomically), since they cost more to compute than the rest of an epoch."""
+        if self.frontend.type != "whisper":
+            return fe.features(torch.from_numpy(audio), self.frontend)
+        if self._features_key is None:  # the configuration and the weights' bytes
+            h = hashlib.sha256(json.dumps(self.frontend.to_dict(), sort_keys=True).encode())
+            h.update(Path(self.frontend.whisper.get("weights", "").partition("#")[0]).read_bytes())
+            self._features_key = h.hexdigest()[:16]
+        path = self.corpus.root / "cache" / f"whisper-{self._features_key}" / f"{uid}-{phase}.npy"
+        if path.exists():
+            return torch.from_numpy(np.load(path))
+        x = fe.features(torch.from_numpy(audio), self.frontend, phase)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        with open(tmp, "wb") as f:
+            np.save(f, x.numpy())
+        os.replace(tmp, path)
+        return x
 
     def __getitem__(self, i: int) -> dict:
         item = dict(self.load(i))
@@ -418,7 +445,7 @@ class MotionDataset(torch.utils.data.Dataset):
             # Every training item goes through `crop` (utterances shorter than the crop whole, from
             # frame 0), so that all items of a batch carry the same mel context offset.
             if t > crop:
-                align = crop_alignment(self.cfg.fps)
+                align = crop_alignment(self.cfg.fps, self.frontend.feature_rate)
                 g = torch.Generator().manual_seed(((self.seed * 1_000_003 + self.epoch) * 1_000_003 + i) % (2**31))
                 start = int(torch.randint(0, (t - crop) // align + 1, (1,), generator=g)) * align
             length = min(crop, t)
@@ -429,7 +456,7 @@ class MotionDataset(torch.utils.data.Dataset):
         return item
 
     def crop(self, item: dict, start: int, length: int) -> dict:
-        fps, rate = self.cfg.fps, fe.FEATURE_RATE
+        fps, rate = self.cfg.fps, self.frontend.feature_rate
         out = dict(item)
         if "motion" in item:
             out["motion"] = item["motion"][start : start + length]

@@ -41,6 +41,7 @@ class TrainConfig:
     grad_clip: float | None = 1.0
     log_every: int = 50
     ckpt_every: int = 500
+    keep_checkpoints: bool = False  # also keep step_<N>.pt every ckpt_every steps (selection on real speech)
     val_every: int | None = None
     val_split: str = "val"
     val_max_items: int = 64
@@ -156,7 +157,7 @@ def build_data(cfg: dict, seed: int, needs_mel: bool, needs_audio: bool = False)
     data_cfg.needs_mel, data_cfg.needs_audio = needs_mel, needs_audio
     corpus = Corpus(data_cfg)
     frontend = fe.FrontEndConfig(**data_cfg.frontend)
-    if needs_mel and frontend.normalization == "causal" and not frontend.prior_mean:
+    if needs_mel and frontend.type == "log_mel" and frontend.normalization == "causal" and not frontend.prior_mean:
         utts = corpus.split("train")[:500]
         logmels = [fe.log_mel(torch.from_numpy(corpus.load_audio(u.id)), frontend) for u in utts]
         data_cfg.frontend = fe.fit_causal_prior(logmels, frontend).to_dict()
@@ -260,6 +261,7 @@ def train_loop(model, cfg: dict, corpus, train_set, ctx: Context, out_dir: Path,
                after_step=None, extra_state=None):
     """Runs ``train.max_steps`` optimiser steps of ``model`` (whose forward returns
     ``(prediction, stats)`` with ``stats["loss"]``); writes ``checkpoint.pt`` (latest),
+    ``step_<N>.pt`` every ``ckpt_every`` steps with ``keep_checkpoints``,
     ``best.pt`` (lowest validation loss, if validating) and ``log.jsonl`` to ``out_dir``."""
     tc = TrainConfig(**cfg.get("train", {}))
     seed = int(cfg.get("seed", 0))
@@ -325,6 +327,8 @@ def train_loop(model, cfg: dict, corpus, train_set, ctx: Context, out_dir: Path,
                     checkpoint(out_dir / "best.pt")
             if step % tc.ckpt_every == 0:
                 checkpoint(ckpt_path)
+                if tc.keep_checkpoints:
+                    checkpoint(out_dir / f"step_{step}.pt")
         else:
             epoch += 1
             continue

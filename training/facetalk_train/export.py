@@ -1,6 +1,6 @@
 """Export for the Rust runtime: ``model.safetensors`` + ``model.json``, byte-for-byte deterministic.
 
-``model.safetensors``: float32, contiguous, tensor names = the model's ``state_dict`` keys (sorted
+``model.safetensors``: float32 (``frontend.whisper.*``: float16), contiguous, tensor names = the model's ``state_dict`` keys (sorted
 by the format), minus what inference never reads: the stage-1 encoder (``prior.encoder.*``) and the
 codebook usage statistics (``prior.quantizer.usage``). Metadata: ``{"format": "pt"}`` only (the
 format writes its metadata map in hash order, so a second entry would make the bytes vary).
@@ -18,7 +18,9 @@ format writes its metadata map in hash order, so a second entry would make the b
                       fraction s; the weight is clip(s, 0, 1)·clip(jawOpen, 0, 1)), else null
     vertex_count      V (vertices), else null
     styles            style names; row i of style_embedding.weight is styles[i]
-    frontend          the front end (features.FrontEndConfig; type log_mel or wav2vec2)
+    frontend          the front end (features.FrontEndConfig; type log_mel, whisper or wav2vec2); a
+                      whisper front end's encoder is in model.safetensors under ``frontend.whisper.``
+                      (float16, as published; ``frontend.whisper.weights`` says so)
     lookahead         {encoder_frames, gather_right_frames, decoder_frames, total_ms}: audio needed
                       past a frame's time before it is final (the mel window of the gather, the
                       encoder's look-ahead, and the decoder's alignment window ``align_right``)
@@ -43,11 +45,14 @@ from safetensors.torch import load_file, save_file
 from .arkit import ARKIT_NAMES
 from .features import FrontEndConfig
 from .models import VQVAE, VQVAEConfig, build_model
+from .whisper import FEATURE_RATE as WHISPER_RATE
+from .whisper import WhisperConfig, cached_encoder
 
 FORMAT = "facetalk-model"
 FORMAT_VERSION = 1
 EXCLUDED_PREFIXES = ("prior.encoder.",)
 EXCLUDED_KEYS = ("prior.quantizer.usage", "quantizer.usage")
+WHISPER_PREFIX = "frontend.whisper."  # the frozen Whisper encoder of a ``whisper`` front end
 
 
 def export_tensors(model: torch.nn.Module, keep_prior_encoder: bool = False) -> dict:
@@ -59,13 +64,24 @@ def export_tensors(model: torch.nn.Module, keep_prior_encoder: bool = False) -> 
     return out
 
 
-def lookahead_info(architecture: dict) -> dict:
+def lookahead_info(architecture: dict, frontend: dict | None = None) -> dict:
     enc = architecture.get("encoder") or {}
+    frontend = frontend or {}
     system = architecture.get("system")
     if system == "voca_style":
         right = architecture["right_frames"]
         return {"encoder_frames": 0, "gather_right_frames": right, "decoder_frames": 0,
                 "total_ms": 10.0 * right + 25.0}
+    if frontend.get("type") == "whisper" and enc.get("type", "log_mel") == "log_mel":
+        # the encoder frame a motion frame's gather reads last, with the Whisper frame's own look-ahead
+        wcfg = WhisperConfig(**frontend.get("whisper", {}))
+        frames, right = enc.get("lookahead_frames", 1), enc.get("right_frames", 2)
+        decoder = architecture.get("align_right", 0)
+        own = wcfg.lookahead_ms()
+        total = None if frames is None or own is None else (
+            own + 1000.0 * right / WHISPER_RATE + 1000.0 * (frames + decoder) / architecture["fps"])
+        return {"encoder_frames": frames, "gather_right_frames": right, "decoder_frames": decoder,
+                "frontend_ms": own, "total_ms": total}
     if enc.get("type", "log_mel") == "log_mel" and system != "vqvae":
         frames, right = enc.get("lookahead_frames", 1), enc.get("right_frames", 2)
         # frame i cross-attends audio frames up to i + align_right, each with the encoder's look-ahead
@@ -89,6 +105,8 @@ def build_config(model, cfg: dict, styles: list, data_hash: str | None, steps: i
                     "normalize_eps": enc.get("normalize_eps", 1e-7)}
     else:
         frontend = FrontEndConfig(**data.get("frontend", {})).to_dict()
+        if frontend["type"] == "whisper":  # the frozen encoder's weights travel in model.safetensors
+            frontend["whisper"] = dict(frontend["whisper"], weights=f"model.safetensors#{WHISPER_PREFIX}")
     return {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -102,7 +120,7 @@ def build_config(model, cfg: dict, styles: list, data_hash: str | None, steps: i
         "vertex_count": motion_dim // 3 if space == "vertices" else None,
         "styles": list(styles),
         "frontend": frontend,
-        "lookahead": lookahead_info(arch),
+        "lookahead": lookahead_info(arch, frontend),
         "architecture": arch,
         "training": {"data_hash": data_hash, "seed": cfg.get("seed"), "steps": steps},
     }
@@ -118,6 +136,12 @@ def export(model, cfg: dict, out_dir, styles: list, data_hash: str | None = None
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     tensors = export_tensors(model, keep_prior_encoder)
+    frontend = FrontEndConfig(**cfg.get("data", {}).get("frontend", {}))
+    if frontend.type == "whisper":
+        # float16: the precision the weights are published in, so exact
+        encoder = cached_encoder(WhisperConfig(**frontend.whisper))
+        for key, value in encoder.state_dict().items():
+            tensors[WHISPER_PREFIX + key] = value.detach().to(torch.float16).contiguous().clone()
     weights = out_dir / "model.safetensors"
     # one metadata entry only: safetensors writes its metadata map in hash order
     save_file(tensors, weights, metadata={"format": "pt"})
@@ -162,7 +186,10 @@ def load_exported(directory):
     else:
         prior = VQVAE(VQVAEConfig(**arch["prior"])) if arch["system"] == "two_stage" else None
         model = build_model(arch, prior)
-    missing, unexpected = model.load_state_dict(load_file(weights), strict=False)
+    state = {k: v for k, v in load_file(weights).items() if not k.startswith(WHISPER_PREFIX)}
+    if config["frontend"].get("type") == "whisper":  # the weights spec is relative to the directory
+        config["frontend"]["whisper"]["weights"] = f"{weights}#{WHISPER_PREFIX}"
+    missing, unexpected = model.load_state_dict(state, strict=False)
     allowed = [k for k in missing if k in EXCLUDED_KEYS or k.startswith(EXCLUDED_PREFIXES)]
     if unexpected or len(allowed) != len(missing):
         raise ValueError(f"tensors do not fit: missing {sorted(set(missing) - set(allowed))}, unexpected {unexpected}")

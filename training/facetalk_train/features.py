@@ -76,9 +76,19 @@ class FrontEndConfig:
     prior_frames: float = 100.0  # n0 of the causal mode
     prior_mean: list = field(default_factory=list)  # [n_mels] or empty (zeros)
     prior_var: list = field(default_factory=list)  # [n_mels] or empty (ones)
+    whisper: dict = field(default_factory=dict)  # type "whisper": whisper.WhisperConfig fields
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @property
+    def feature_rate(self) -> int:
+        """Feature frames per second."""
+        if self.type == "whisper":
+            from .whisper import FEATURE_RATE as WHISPER_RATE
+
+            return WHISPER_RATE
+        return self.sample_rate // self.hop_length
 
 
 def num_frames(num_samples: int, cfg: FrontEndConfig | None = None) -> int:
@@ -176,10 +186,17 @@ def normalize(logmel: torch.Tensor, cfg: FrontEndConfig | None = None) -> torch.
     raise ValueError(f"unknown normalization {cfg.normalization!r}")
 
 
-def features(samples, cfg: FrontEndConfig | None = None) -> torch.Tensor:
-    """The front end's output: normalised log-mel ``[M, n_mels]``, float32."""
+def features(samples, cfg: FrontEndConfig | None = None, phase: int = 0) -> torch.Tensor:
+    """The front end's output: normalised log-mel ``[M, n_mels]``, float32; for ``type =
+    "whisper"`` the frozen Whisper encoder's hidden states at 50 Hz (``whisper.py``; ``phase``:
+    its positional phase, drawn per utterance in training)."""
     cfg = cfg or FrontEndConfig()
     samples = torch.as_tensor(samples)
+    if cfg.type == "whisper":
+        from . import whisper
+
+        encoder = whisper.cached_encoder(whisper.WhisperConfig(**cfg.whisper))
+        return encoder.features(samples.to(torch.float32), cfg.normalization, phase)
     return normalize(log_mel(samples, cfg), cfg).to(torch.float32)
 
 
