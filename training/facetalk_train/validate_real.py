@@ -51,6 +51,10 @@ REST_GAP_MM = 2.0
 REST_JAW = 0.1
 PAUSE_MIN_S = 0.15
 PAUSE_SKIP_S = 0.1
+# Checkpoints are chosen on these sources' recordings (``--split selection``); the rest, other
+# speakers, is the held-out test (``--split test``). No real recording is ever trained on.
+SELECTION_SOURCES = ("Asterisk (Allison Smith)", "pocketsphinx tests")
+SPLITS = ("all", "selection", "test")
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_DATA = REPO / "training/data/real_speech"
 DEFAULT_OUT = REPO / "training/results/real_speech.json"
@@ -137,10 +141,17 @@ def summarise(records: list[dict]) -> dict:
             "pause_jaw_open": float(np.mean(jaws)) if jaws else None}
 
 
+def split_of(entry: dict) -> str:
+    """``selection`` or ``test`` (``SELECTION_SOURCES``)."""
+    return "selection" if entry["source"] in SELECTION_SOURCES else "test"
+
+
 def grouped(records: dict[str, dict], manifest: list[dict], by_file: bool) -> dict:
-    """``overall``, ``by_alignment`` (shipped / automatic), ``by_source`` and optionally ``by_file``."""
+    """``overall``, ``by_split``, ``by_alignment`` (shipped / automatic), ``by_source`` and
+    optionally ``by_file``."""
     out = {"overall": summarise(list(records.values()))}
-    for key, field in (("by_alignment", "alignment"), ("by_source", "source")):
+    manifest = [dict(e, split=split_of(e)) for e in manifest]
+    for key, field in (("by_split", "split"), ("by_alignment", "alignment"), ("by_source", "source")):
         groups = {}
         for entry in manifest:
             groups.setdefault(entry[field], []).append(records[entry["name"]])
@@ -165,12 +176,16 @@ def load_manifest(data: Path) -> list[dict]:
 
 def validate(systems: dict, data: Path, rig: Rig, regions: dict, style: str | None = None,
              by_file: bool = False, closure_mm: float = 1.0, open_mm: float = 6.0,
-             unit_to_mm: float = 1000.0) -> dict:
-    """``systems``: name → exported directory or ``(model, config)``. Returns the results dict."""
-    manifest = load_manifest(data)
+             unit_to_mm: float = 1000.0, split: str = "all") -> dict:
+    """``systems``: name → exported directory or ``(model, config)``; ``split``: all recordings,
+    or the ``selection`` / ``test`` ones. Returns the results dict."""
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r} (one of {', '.join(SPLITS)})")
+    manifest = [e for e in load_manifest(data) if split == "all" or split_of(e) == split]
     settings = {"closure_mm": closure_mm, "open_mm": open_mm, "tolerance_frames": TOLERANCE_FRAMES,
                 "open_vowels": [v.upper() for v in OPEN_VOWELS], "rest_gap_mm": REST_GAP_MM, "rest_jaw_open": REST_JAW,
-                "pause_min_s": PAUSE_MIN_S, "pause_skip_s": PAUSE_SKIP_S, "styles": {}}
+                "pause_min_s": PAUSE_MIN_S, "pause_skip_s": PAUSE_SKIP_S, "styles": {}, "split": split,
+                "selection_sources": list(SELECTION_SOURCES)}
     results = {"settings": settings, "systems": {}}
     for name, system in systems.items():
         model, config = load_exported(system) if isinstance(system, (str, Path)) else system
@@ -203,6 +218,8 @@ def main(argv=None):
     p.add_argument("--unit-to-mm", type=float, default=1000.0)
     p.add_argument("--by-file", action="store_true", help="also list every recording")
     p.add_argument("--threads", type=int, default=1, help="torch threads (more are slower on a busy CPU)")
+    p.add_argument("--split", choices=SPLITS, default="all",
+                   help="all recordings, the checkpoint-selection sources, or the held-out test ones")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     a = p.parse_args(argv)
     systems = {}
@@ -215,7 +232,8 @@ def main(argv=None):
     try:
         regions = json.loads(a.regions.read_text())
         rig = Rig.load(a.rig)
-        results = validate(systems, a.data, rig, regions, a.style, a.by_file, a.closure_mm, a.open_mm, a.unit_to_mm)
+        results = validate(systems, a.data, rig, regions, a.style, a.by_file, a.closure_mm, a.open_mm, a.unit_to_mm,
+                           a.split)
     except (OSError, ValueError, KeyError) as e:
         raise SystemExit(f"validate_real: {e}") from e
     a.out.parent.mkdir(parents=True, exist_ok=True)
@@ -224,7 +242,8 @@ def main(argv=None):
     tmp.replace(a.out)
     print(f"{'system':24s} {'group':28s} closure   open  gap mm   rest   jaw  (bilabials/vowels/pause frames)")
     for name, r in results["systems"].items():
-        rows = [("overall", r["overall"])] + list(r["by_alignment"].items()) + list(r["by_source"].items())
+        rows = [("overall", r["overall"])] + list(r["by_split"].items()) + list(r["by_alignment"].items()) \
+            + list(r["by_source"].items())
         for group, m in rows:
             print(f"{name:24s} {group:28s} {_fmt(m['bilabial_closure'])} {_fmt(m['open_vowel_opening'])} "
                   f"{_fmt(m['open_vowel_gap_mm'], False)} {_fmt(m['pause_rest'])} {_fmt(m['pause_jaw_open'], False)}"

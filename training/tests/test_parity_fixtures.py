@@ -1,4 +1,5 @@
 import json
+import math
 from pathlib import Path
 
 import torch
@@ -9,6 +10,25 @@ from facetalk_train.make_parity_fixtures import CASES, OUT, ROOT, write_case, wr
 from facetalk_train.inference import model_inputs
 
 
+def assert_close_json(a, b, path="io.json"):
+    """Equal structure, equal integers and strings, floats within the tensors' tolerance (1e-5):
+    a float such as ``min_code_margin`` comes out of float32 kernels whose rounding differs
+    from one CPU to another."""
+    if isinstance(a, float) or isinstance(b, float):
+        assert isinstance(a, (int, float)) and isinstance(b, (int, float)), path
+        assert math.isclose(a, b, rel_tol=1e-5, abs_tol=1e-5), (path, a, b)
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), path
+        for k in a:
+            assert_close_json(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_close_json(x, y, f"{path}[{i}]")
+    else:
+        assert a == b, (path, a, b)
+
+
 def test_committed_fixtures_are_reproduced(tmp_path):
     total = sum(p.stat().st_size for p in OUT.rglob("*") if p.is_file())
     assert total <= 2 * 1024 * 1024
@@ -16,7 +36,7 @@ def test_committed_fixtures_are_reproduced(tmp_path):
         committed = OUT / name
         meta = json.loads((committed / "io.json").read_text())
         fresh = write_case(name, spec, tmp_path, meta["seed"])
-        assert json.loads((fresh / "io.json").read_text()) == meta
+        assert_close_json(json.loads((fresh / "io.json").read_text()), meta)
         assert json.loads((fresh / "model.json").read_text())["architecture"] == \
             json.loads((committed / "model.json").read_text())["architecture"]
         for file in ("model.safetensors", "io.safetensors"):
@@ -44,7 +64,7 @@ def test_exported_fixture_models_reproduce_their_outputs():
 def test_the_default_model_case_is_reproduced(tmp_path):
     committed = OUT / "default_model"
     fresh = write_default_case(ROOT / "assets" / "model", ROOT / "assets" / "samples" / "hello.wav", tmp_path)
-    assert json.loads((fresh / "io.json").read_text()) == json.loads((committed / "io.json").read_text())
+    assert_close_json(json.loads((fresh / "io.json").read_text()), json.loads((committed / "io.json").read_text()))
     a, b = load_file(committed / "io.safetensors"), load_file(fresh / "io.safetensors")
     assert a.keys() == b.keys()
     for k in a:

@@ -1,0 +1,98 @@
+"""Checkpoint selection on real speech: every kept checkpoint of a stage-2 run (``step_<N>.pt``,
+``best.pt``, ``checkpoint.pt``; train with ``--set train.keep_checkpoints=true``) is exported and
+scored by ``validate_real`` on the recordings of the ``selection`` split only; the one whose worst
+class (bilabial closure, open-vowel opening, pause rest) is highest wins, ties going to the
+later step. It is exported to ``--out`` and scored on the held-out ``test`` split, which played no
+part in the choice.
+
+    python -m facetalk_train.select_real --run training/out/two_stage_whisper --out EXPORT_DIR \\
+        --rig CORPUS/rig.npz [--regions assets/face/regions.json] [--data training/data/real_speech] \\
+        [--results training/results/selection.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import tempfile
+from pathlib import Path
+
+import torch
+
+from .evaluate import Rig
+from .export import export_checkpoint
+from .validate_real import DEFAULT_DATA, REPO, validate
+
+CLASSES = ("bilabial_closure", "open_vowel_opening", "pause_rest")
+
+
+def worst_class(overall: dict) -> float:
+    """The lowest of the three class shares (a missing class counts as 0)."""
+    return min(overall.get(c) or 0.0 for c in CLASSES)
+
+
+def checkpoints(run: Path) -> list[tuple[str, Path]]:
+    """``(label, path)`` of the run's kept checkpoints, by step."""
+    found = []
+    for path in sorted(run.glob("step_*.pt"), key=lambda p: int(re.findall(r"\d+", p.stem)[0])):
+        found.append((path.stem, path))
+    for name in ("best", "checkpoint"):
+        if (run / f"{name}.pt").exists():
+            found.append((name, run / f"{name}.pt"))
+    if not found:
+        raise FileNotFoundError(f"{run}: no checkpoints (step_*.pt, best.pt, checkpoint.pt)")
+    return found
+
+
+def select(run: Path, data: Path, rig: Rig, regions: dict) -> tuple[str, Path, dict]:
+    """``(label, checkpoint, {label: selection-split overall})`` of the chosen checkpoint."""
+    scores = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, path in checkpoints(run):
+            exported = export_checkpoint(path, Path(tmp) / label)
+            r = validate({label: exported}, data, rig, regions, split="selection")
+            scores[label] = {"checkpoint": str(path), "step": torch.load(path, map_location="cpu",
+                                                                        weights_only=False).get("step"),
+                             **r["systems"][label]["overall"]}
+            print(f"{label:12s} step {scores[label]['step']}: " + "  ".join(
+                f"{c} {100 * (scores[label][c] or 0):.1f}%" for c in CLASSES))
+    best = max(scores, key=lambda k: (worst_class(scores[k]), scores[k]["step"] or 0))
+    return best, Path(scores[best]["checkpoint"]), scores
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--run", type=Path, required=True, help="a stage-2 output directory")
+    p.add_argument("--out", type=Path, required=True, help="where the chosen checkpoint is exported")
+    p.add_argument("--rig", type=Path, required=True)
+    p.add_argument("--regions", type=Path, default=REPO / "assets/face/regions.json")
+    p.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    p.add_argument("--results", type=Path, default=REPO / "training/results/selection.json")
+    p.add_argument("--threads", type=int, default=1)
+    a = p.parse_args(argv)
+    torch.set_num_threads(a.threads)
+    try:
+        regions = json.loads(a.regions.read_text())
+        rig = Rig.load(a.rig)
+        label, path, scores = select(a.run, a.data, rig, regions)
+        if a.out.exists():
+            shutil.rmtree(a.out)
+        export_checkpoint(path, a.out)
+        test = validate({label: a.out}, a.data, rig, regions, split="test", by_file=True)
+    except (OSError, ValueError, KeyError) as e:
+        raise SystemExit(f"select_real: {e}") from e
+    result = {"run": str(a.run), "chosen": label, "rule": "max over checkpoints of the worst class on the selection split",
+              "selection": scores, "test": test["systems"][label], "settings": test["settings"]}
+    a.results.parent.mkdir(parents=True, exist_ok=True)
+    tmp = a.results.with_name(a.results.name + ".part")
+    tmp.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
+    tmp.replace(a.results)
+    t = result["test"]["overall"]
+    print(f"chosen {label} ({path}); held-out test: " + "  ".join(f"{c} {100 * (t[c] or 0):.1f}%" for c in CLASSES))
+    print(f"exported to {a.out}; wrote {a.results}")
+
+
+if __name__ == "__main__":
+    main()
