@@ -17,7 +17,10 @@ Each case is a tiny random configuration exported exactly as a trained model wou
 Cases: ``tiny_two_stage`` (log-mel, utterance normalisation, look-ahead 1, decoder window),
 ``tiny_causal_no_codebook`` (causal normalisation, 3 heads (non-power-of-two slopes), look-ahead 2,
 bounded left context, alignment window ±1, decoder self-attention window), ``tiny_wav2vec_two_stage``
-(wav2vec 2.0 encoder in the HF layout), and ``default_model`` (the shipped ``assets/model`` on
+(wav2vec 2.0 encoder in the HF layout), ``tiny_whisper_two_stage`` (a random Whisper front end,
+``whisper.py``, with causal normalisation, a band of 6 past and 1 future frames and 40 positions,
+which cycle within the clip, read at 50 Hz by the log-mel speech encoder; ``logmel`` is the
+encoder's normalised log-mel, ``features`` its hidden states), and ``default_model`` (the shipped ``assets/model`` on
 ``assets/samples/hello.wav``; io files only). Deterministic: ``python -m facetalk_train.make_parity_fixtures``.
 """
 
@@ -26,12 +29,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import tempfile
 from pathlib import Path
 
 import torch
 from safetensors.torch import save_file
 
 from . import features as fe
+from . import whisper
 from .export import dumps, export
 from .models import VQVAE, VQVAEConfig, build_model
 
@@ -62,7 +67,22 @@ CASES = {
                      hidden_dropout=0.0),
         frontend=None, style=1, seconds=1.0,
     ),
+    "tiny_whisper_two_stage": dict(
+        system="two_stage", n_styles=2, d_model=24, n_layers=1, n_heads=2, d_ff=32, dropout=0.0,
+        self_attn_window=20,
+        encoder=dict(type="log_mel", window_frames=4, right_frames=1, d_model=16, n_layers=2, n_heads=2, d_ff=24,
+                     lookahead_frames=1, left_context=10, dropout=0.0, n_mels=16, feature_rate=50),
+        frontend=dict(type="whisper", normalization="causal",
+                      whisper=dict(n_mels=16, n_ctx=40, d_model=16, n_heads=2, n_layers=2, left_context=6,
+                                   lookahead_frames=1)),
+        prior=dict(PRIOR, hidden=16, decoder_layers=1, d_ff=24),
+        style=1, seconds=1.0,
+    ),
 }
+
+# Where the random Whisper encoders of the fixtures are written before export copies them into
+# model.safetensors (as a trained model's front end is read from ``whisper.weights``); made on use.
+_WHISPER_TMP: list[Path] = []
 
 
 def test_audio(seconds: float, seed: int) -> torch.Tensor:
@@ -90,6 +110,33 @@ def randomise(model: torch.nn.Module, g: torch.Generator):
                 p.copy_(torch.randn(p.shape, generator=g) / p.shape[-1] ** 0.5)
 
 
+def random_whisper(fcfg: fe.FrontEndConfig, g: torch.Generator, seed: int) -> None:
+    """A random Whisper encoder for ``fcfg.whisper`` (Slaney mel filters, a random positional
+    embedding, perturbed norms and biases), rounded to float16 (what export stores, so the
+    PyTorch run and the exported model hold the same values), written to a file that
+    ``fcfg.whisper["weights"]`` then names."""
+    from safetensors.torch import save_file as save
+
+    wcfg = whisper.WhisperConfig(**fcfg.whisper)
+    enc = whisper.WhisperEncoder(wcfg)
+    with torch.no_grad():
+        for name, p in enc.named_parameters():
+            if name.endswith("ln.weight") or name.startswith("ln_post.weight"):
+                p.copy_(1.0 + 0.2 * torch.randn(p.shape, generator=g))
+            elif name.endswith(".bias"):
+                p.copy_(0.1 * torch.randn(p.shape, generator=g))
+            else:
+                p.copy_(torch.randn(p.shape, generator=g) / (p[0].numel()) ** 0.5)
+        enc.positional_embedding.copy_(0.5 * torch.randn(enc.positional_embedding.shape, generator=g))
+        enc.mel_filters.copy_(torch.from_numpy(whisper.mel_filters_slaney(wcfg.n_mels)))
+    state = {k: v.to(torch.float16).to(torch.float32).contiguous() for k, v in enc.state_dict().items()}
+    if not _WHISPER_TMP:
+        _WHISPER_TMP.append(Path(tempfile.mkdtemp(prefix="facetalk_whisper_fixture_")))
+    path = _WHISPER_TMP[0] / f"whisper_{seed}.safetensors"
+    save(state, str(path))
+    fcfg.whisper = dict(wcfg.to_dict(), weights=str(path))
+
+
 def code_margins(features: torch.Tensor, codebook: torch.Tensor) -> torch.Tensor:
     z = features.reshape(-1, codebook.shape[1]).double()
     d = torch.cdist(z, codebook.double()).square()
@@ -101,7 +148,7 @@ def model_batch(model, fcfg: fe.FrontEndConfig, audio: torch.Tensor, style: int)
     """The batch of one that ``model.generate`` reads for ``audio``."""
     batch = {"style": torch.tensor([style]), "num_frames": fe.num_motion_frames(audio.numel(), 30)}
     if model.speech_encoder.input_kind == "mel":
-        batch["mel"] = fe.normalize(fe.log_mel(audio, fcfg), fcfg).float()[None]
+        batch["mel"] = fe.features(audio, fcfg)[None]
     else:
         batch["audio"] = audio[None]
     return batch
@@ -119,9 +166,14 @@ def record(model, fcfg: fe.FrontEndConfig, audio: torch.Tensor, style: int, tabl
         if tables:  # the fixed tables, once
             io["window"] = fe.hann_window().float()
             io["mel_filters"] = fe.mel_filterbank(fcfg).float()
-        logmel = fe.log_mel(audio, fcfg)
-        io["logmel"] = logmel.float()
-        io["features"] = fe.normalize(logmel, fcfg).float()
+        if fcfg.type == "whisper":  # the encoder's normalised log-mel, then its hidden states
+            encoder = whisper.cached_encoder(whisper.WhisperConfig(**fcfg.whisper))
+            io["logmel"] = whisper.log_mel(audio, encoder.mel_filters, fcfg.normalization)
+            io["features"] = fe.features(audio, fcfg)
+        else:
+            logmel = fe.log_mel(audio, fcfg)
+            io["logmel"] = logmel.float()
+            io["features"] = fe.normalize(logmel, fcfg).float()
         batch["mel"] = io["features"][None]
     else:
         batch["audio"] = audio[None]
@@ -155,14 +207,17 @@ def build_case(name: str, spec: dict, seed: int):
     frontend_cfg = spec.pop("frontend")
     style = spec.pop("style")
     seconds = spec.pop("seconds")
+    prior_cfg = spec.pop("prior", PRIOR)
     torch.manual_seed(seed)
     g = torch.Generator().manual_seed(seed)
-    prior = VQVAE(VQVAEConfig(**PRIOR)) if spec["system"] == "two_stage" else None
+    prior = VQVAE(VQVAEConfig(**prior_cfg)) if spec["system"] == "two_stage" else None
     model = build_model(dict(spec, motion_dim=52, fps=30), prior)
     randomise(model, g)
     model.eval()
     fcfg = fe.FrontEndConfig(**(frontend_cfg or {}))
-    if fcfg.normalization == "causal":
+    if fcfg.type == "whisper":
+        random_whisper(fcfg, g, seed)
+    elif fcfg.normalization == "causal":
         fcfg.prior_mean = (-8.0 + torch.randn(fcfg.n_mels, generator=g, dtype=torch.float64)).tolist()
         fcfg.prior_var = (4.0 + torch.rand(fcfg.n_mels, generator=g, dtype=torch.float64)).tolist()
     audio = test_audio(seconds, seed)
@@ -170,7 +225,7 @@ def build_case(name: str, spec: dict, seed: int):
         # A codebook on the scale of the decoder's code features, so that many codes are used.
         batch = model_batch(model, fcfg, audio, style)
         with torch.no_grad():
-            feats = model.generate(batch, batch["num_frames"], record=True)["features"].reshape(-1, PRIOR["zquant_dim"])
+            feats = model.generate(batch, batch["num_frames"], record=True)["features"].reshape(-1, prior_cfg["zquant_dim"])
             scale = feats.std(0, keepdim=True)
             mean = feats.mean(0, keepdim=True)
             prior.quantizer.codebook.copy_(mean + scale * torch.randn(prior.quantizer.codebook.shape, generator=g))
@@ -230,12 +285,16 @@ def main():
     parser.add_argument("--default-model", default=str(ROOT / "assets" / "model"),
                         help="the shipped model's directory (its case is skipped when absent)")
     parser.add_argument("--default-audio", default=str(ROOT / "assets" / "samples" / "hello.wav"))
+    parser.add_argument("--case", action="append", choices=sorted(CASES),
+                        help="write only these cases (and not the default model's)")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    if (Path(args.default_model) / "model.json").exists():
+    if not args.case and (Path(args.default_model) / "model.json").exists():
         d = write_default_case(Path(args.default_model), Path(args.default_audio), Path(args.out))
         print(f"{d}: {sum(p.stat().st_size for p in d.iterdir()) / 1024:.0f} KiB")
     for name, spec in CASES.items():
+        if args.case and name not in args.case:
+            continue
         d = write_case(name, spec, Path(args.out), args.seed)
         size = sum(p.stat().st_size for p in d.iterdir())
         print(f"{d}: {size / 1024:.0f} KiB")

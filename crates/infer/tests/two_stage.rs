@@ -9,10 +9,11 @@ use facetalk_infer::models::two_stage::features::LogMel;
 use facetalk_infer::models::two_stage::{Animation, Trace, TwoStageModel};
 use serde_json::Value;
 
-const CASES: [&str; 3] = [
+const CASES: [&str; 4] = [
     "tiny_two_stage",
     "tiny_causal_no_codebook",
     "tiny_wav2vec_two_stage",
+    "tiny_whisper_two_stage",
 ];
 
 mod common;

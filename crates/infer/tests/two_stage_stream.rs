@@ -8,17 +8,21 @@ mod common;
 
 use common::{case_audio, case_config, load_edited};
 use facetalk_infer::models::ModelError;
+use facetalk_infer::models::two_stage::config::FrontEnd;
 use facetalk_infer::models::two_stage::{Animation, NotStreamable, TwoStageModel};
 
 /// `tiny_causal_no_codebook` (causal normalisation, look-ahead 2, alignment window ±1, windows
-/// shorter than the input) and `tiny_two_stage` switched to causal and to no normalisation (its
-/// prior decoder, 4 heads, decoder self-attention unbounded).
+/// shorter than the input), `tiny_two_stage` switched to causal and to no normalisation (its
+/// prior decoder, 4 heads, decoder self-attention unbounded), and `tiny_whisper_two_stage` (a
+/// Whisper front end with causal normalisation, a band of 6 past and 1 future frames and cyclic
+/// positions, read at 50 Hz).
 fn streamable_models() -> Vec<(String, TwoStageModel, tempfile::TempDir)> {
     let mut out = Vec::new();
     for (name, norm) in [
         ("tiny_causal_no_codebook", "causal"),
         ("tiny_two_stage", "causal"),
         ("tiny_two_stage", "none"),
+        ("tiny_whisper_two_stage", "causal"),
     ] {
         let (model, dir) = load_edited(name, |c| c["frontend"]["normalization"] = norm.into());
         out.push((format!("{name} ({norm})"), model.unwrap(), dir));
@@ -125,18 +129,28 @@ fn frames_come_out_as_soon_as_their_lookahead_has_arrived() {
         else {
             panic!("{name} has a log-mel encoder");
         };
-        // The newest audio frame `i` depends on, and the newest mel frame that one reads.
+        // The newest audio frame `i` depends on, and the newest feature frame that one reads:
+        // a mel frame's window (log-mel), or a Whisper frame with the Whisper encoder's own
+        // look-ahead (its convolutions read mel frame `2q + 2`, `q = w + n_layers·L`).
         let ahead = enc.lookahead_frames.unwrap() + arch.align_right;
+        let whisper = match &cfg.frontend {
+            FrontEnd::Whisper(fe) => Some(fe.whisper.clone()),
+            _ => None,
+        };
         let needed = |i: usize| {
             let g = (i + ahead) as i64;
             let for_frame = ((g + 1) * 16000 + 29) / 30;
-            let newest_mel = g * 100 / 30 + enc.right_frames;
-            let for_mel = if newest_mel < 0 {
-                0
-            } else {
-                160 * newest_mel + 400
+            let rate = i64::from(enc.feature_rate);
+            let newest = g * rate / 30 + enc.right_frames;
+            let for_features = match (&whisper, newest < 0) {
+                (_, true) => 0,
+                (None, false) => 160 * newest + 400,
+                (Some(w), false) => {
+                    let q = newest + (w.n_layers * w.lookahead_frames.unwrap()) as i64;
+                    160 * (2 * q + 2) + 200
+                }
             };
-            for_frame.max(for_mel) as usize
+            for_frame.max(for_features) as usize
         };
         let total_ms = case_config(name.split(' ').next().unwrap())["lookahead"]["total_ms"]
             .as_f64()
@@ -194,6 +208,22 @@ fn models_that_cannot_stream_exactly_are_refused_with_the_reason() {
     assert!(message.contains("lookahead_frames"), "{message}");
     let (why, _) = refused("tiny_wav2vec_two_stage", &|_| {});
     assert_eq!(why, NotStreamable::Wav2Vec2Encoder);
+    let (why, _) = refused("tiny_whisper_two_stage", &|c| {
+        c["frontend"]["normalization"] = "utterance".into();
+    });
+    assert_eq!(why, NotStreamable::UtteranceNormalization);
+    let (why, message) = refused("tiny_whisper_two_stage", &|c| {
+        c["frontend"]["whisper"]["lookahead_frames"] = serde_json::Value::Null;
+    });
+    assert_eq!(why, NotStreamable::UnboundedFrontEndLookahead);
+    assert!(
+        message.contains("frontend.whisper.lookahead_frames"),
+        "{message}"
+    );
+    let (why, _) = refused("tiny_whisper_two_stage", &|c| {
+        c["architecture"]["encoder"]["lookahead_frames"] = serde_json::Value::Null;
+    });
+    assert_eq!(why, NotStreamable::UnboundedLookahead);
 
     let (model, _dir) = load_edited("tiny_causal_no_codebook", |_| {});
     let model = model.unwrap();

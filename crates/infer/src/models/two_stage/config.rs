@@ -1,14 +1,15 @@
 //! `model.json`, the configuration `training/facetalk_train/export.py` writes beside
 //! `model.safetensors`: frame rate, motion space, blendshape names, styles, the front end, the
 //! look-ahead and the full architecture. Absent fields take the defaults of the Python dataclasses
-//! (`Stage2Config`, `LogMelEncoderConfig`, `Wav2Vec2Config`, `VQVAEConfig`, `FrontEndConfig`), so a
-//! config means the same on both sides.
+//! (`Stage2Config`, `LogMelEncoderConfig`, `Wav2Vec2Config`, `VQVAEConfig`, `FrontEndConfig`,
+//! `WhisperConfig`), so a config means the same on both sides.
 
 use std::path::Path;
 
 use facetalk_core::arkit::ARKIT_NAMES;
 use serde::Deserialize;
 
+use super::whisper::{FEATURE_RATE as WHISPER_FEATURE_RATE, WhisperConfig};
 use crate::models::ModelError;
 
 /// The `format` value of an exported model.
@@ -87,14 +88,17 @@ pub struct TensorsInfo {
     pub count: usize,
 }
 
-/// The front end (`frontend`): the log-mel front end of `features.py`, or the wav2vec 2.0 input
-/// normalisation.
+/// The front end (`frontend`): the log-mel front end of `features.py`, the Whisper encoder of
+/// `whisper.py`, or the wav2vec 2.0 input normalisation.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(tag = "type")]
 pub enum FrontEnd {
     /// `features.FrontEndConfig`.
     #[serde(rename = "log_mel")]
     LogMel(Box<LogMelFrontEnd>),
+    /// `features.FrontEndConfig` with `type = "whisper"`: Whisper's audio encoder.
+    #[serde(rename = "whisper")]
+    Whisper(Box<WhisperFrontEnd>),
     /// Raw samples normalised over the clip, `(x − μ)/sqrt(σ² + normalize_eps)`.
     #[serde(rename = "wav2vec2")]
     Wav2Vec2 {
@@ -242,6 +246,47 @@ impl LogMelFrontEnd {
             )));
         }
         Ok(())
+    }
+}
+
+/// `features.FrontEndConfig` of `type = "whisper"`: the fields the Whisper front end reads (the
+/// log-mel fields of [`LogMelFrontEnd`] are ignored; its log-mel is Whisper's own).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(default)]
+pub struct WhisperFrontEnd {
+    /// 16000.
+    pub sample_rate: u32,
+    /// `utterance` (the reference) or `causal` (streams exactly).
+    pub normalization: Normalization,
+    /// The encoder (`whisper.WhisperConfig`).
+    pub whisper: WhisperConfig,
+}
+
+impl Default for WhisperFrontEnd {
+    fn default() -> Self {
+        Self {
+            sample_rate: 16000,
+            normalization: Normalization::Utterance,
+            whisper: WhisperConfig::default(),
+        }
+    }
+}
+
+impl WhisperFrontEnd {
+    /// Checks the rate, the normalisation (`utterance` or `causal`) and the encoder's sizes.
+    pub fn validate(&self) -> Result<(), ModelError> {
+        if self.sample_rate != 16000 {
+            return Err(ModelError::Unsupported(format!(
+                "whisper front end sample_rate {}",
+                self.sample_rate
+            )));
+        }
+        if self.normalization == Normalization::None {
+            return Err(ModelError::Unsupported(
+                "whisper front end normalization \"none\" (utterance or causal)".into(),
+            ));
+        }
+        self.whisper.validate()
     }
 }
 
@@ -649,6 +694,26 @@ impl ModelConfig {
                         "speech encoder: n_mels {} (front end {}), window_frames {}, \
                          feature_rate {}",
                         enc.n_mels, fe.n_mels, enc.window_frames, enc.feature_rate
+                    ));
+                }
+                if enc.fps.is_some_and(|f| f != self.fps) {
+                    return bad(format!(
+                        "speech encoder fps {:?} differs from fps {}",
+                        enc.fps, self.fps
+                    ));
+                }
+            }
+            (EncoderConfig::LogMel(enc), FrontEnd::Whisper(fe)) => {
+                fe.validate()?;
+                check_heads("speech encoder", enc.d_model, enc.n_heads)?;
+                if enc.n_mels != fe.whisper.d_model
+                    || enc.window_frames == 0
+                    || enc.feature_rate != WHISPER_FEATURE_RATE
+                {
+                    return bad(format!(
+                        "speech encoder on the whisper front end: n_mels {} (whisper d_model {}), \
+                         window_frames {}, feature_rate {} (whisper: {WHISPER_FEATURE_RATE})",
+                        enc.n_mels, fe.whisper.d_model, enc.window_frames, enc.feature_rate
                     ));
                 }
                 if enc.fps.is_some_and(|f| f != self.fps) {

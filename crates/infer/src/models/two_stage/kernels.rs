@@ -8,7 +8,9 @@
 //! - GELU: `0.5·x·(1 + erf(x/√2))` with erf from Abramowitz & Stegun 7.1.26 (absolute error
 //!   ≤ 1.5e-7), the approximation PyTorch's vectorised CPU kernel uses.
 //! - Attention: per head, `softmax((q·k_j)·scale + bias(h, j))` over the given keys, then the
-//!   weighted sum of the values; dot products in eight partial sums.
+//!   weighted sum of the values; dot products in eight partial sums. The softmax denominator and
+//!   the value sums are `f32` chains in key order, or, with [`Query::wide_sums`], `f64` sums in key
+//!   order rounded once per output. Either way a query's result depends only on its own keys.
 
 /// `1/ln 2`.
 const LOG2E: f32 = std::f32::consts::LOG2_E;
@@ -124,6 +126,19 @@ pub struct Query<'a> {
     /// `(factor per head, distance per key)`: head `h`, key `j` get `factor[h]·distance[j]`
     /// added to their logit.
     pub bias: Option<(&'a [f32], &'a [f32])>,
+    /// Accumulate the softmax denominator `Σ_j p_j`, the weights `p_j/Σ p` and the weighted sum
+    /// of the values in `f64` (still in key order), rounding each output to `f32` once. Over
+    /// long key ranges the `f32` chains drop the many small weights' contributions
+    /// systematically (about 1e-4 after Whisper's four blocks over 1500 keys); the wide sums,
+    /// sixteen columns at a time in registers, cost about what the `f32` ones do.
+    pub wide_sums: bool,
+}
+
+/// Scratch space of [`attend`], reused across queries.
+#[derive(Debug, Default)]
+pub struct AttendScratch {
+    scores: Vec<f32>,
+    sums: Vec<f64>,
 }
 
 /// The logits of head `h` (`[n]`) into `scores`, one key at a time.
@@ -141,14 +156,54 @@ fn scores_portable(query: &Query, h: usize, from: usize, scores: &mut [f32]) {
     }
 }
 
-/// Softmax of the logits and the weighted sum of head `h`'s values into `out_h`.
+/// Columns of a head whose `f64` value sums [`wide_value_sum`] keeps in registers at once.
+const WIDE_COLUMNS: usize = 16;
+
+/// `out[c] = Σ_j weights[j]·values[j·stride + offset + c]` for `c < L`, in `f64` in key order
+/// (products and sums unfused), rounded once.
 #[inline(always)]
-fn mix_values(query: &Query, h: usize, scores: &mut [f32], out_h: &mut [f32]) {
+fn wide_value_sum<const L: usize>(
+    weights: &[f64],
+    values: &[f32],
+    stride: usize,
+    offset: usize,
+    out: &mut [f32],
+) {
+    let mut acc = [0.0f64; L];
+    for (j, &w) in weights.iter().enumerate() {
+        let v = &values[j * stride + offset..j * stride + offset + L];
+        for (a, &x) in acc.iter_mut().zip(v) {
+            *a += w * f64::from(x);
+        }
+    }
+    for (o, a) in out.iter_mut().zip(acc) {
+        *o = a as f32;
+    }
+}
+
+/// Softmax of the logits and the weighted sum of head `h`'s values into `out_h` (`sums`:
+/// scratch of the `wide_sums` path).
+#[inline(always)]
+fn mix_values(query: &Query, h: usize, scores: &mut [f32], sums: &mut Vec<f64>, out_h: &mut [f32]) {
     let width = query.q.len();
     let d = width / query.heads;
     let max = scores.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     for s in scores.iter_mut() {
         *s = exp(*s - max);
+    }
+    if query.wide_sums {
+        let sum = scores.iter().fold(0.0f64, |a, &s| a + f64::from(s));
+        let inv = 1.0 / sum;
+        sums.clear();
+        sums.extend(scores.iter().map(|&p| f64::from(p) * inv));
+        let (full, offset) = (d / WIDE_COLUMNS * WIDE_COLUMNS, h * d);
+        for c in (0..full).step_by(WIDE_COLUMNS) {
+            wide_value_sum::<WIDE_COLUMNS>(sums, query.values, width, offset + c, &mut out_h[c..]);
+        }
+        for c in full..d {
+            wide_value_sum::<1>(sums, query.values, width, offset + c, &mut out_h[c..]);
+        }
+        return;
     }
     let sum: f32 = scores.iter().fold(0.0, |a, &s| a + s);
     let inv = 1.0 / sum;
@@ -163,11 +218,11 @@ fn mix_values(query: &Query, h: usize, scores: &mut [f32], out_h: &mut [f32]) {
 }
 
 #[inline(always)]
-fn attend_portable(query: &Query, scores: &mut [f32], out: &mut [f32]) {
+fn attend_portable(query: &Query, scores: &mut [f32], sums: &mut Vec<f64>, out: &mut [f32]) {
     let d = query.q.len() / query.heads;
     for h in 0..query.heads {
         scores_portable(query, h, 0, scores);
-        mix_values(query, h, scores, &mut out[h * d..(h + 1) * d]);
+        mix_values(query, h, scores, sums, &mut out[h * d..(h + 1) * d]);
     }
 }
 
@@ -185,7 +240,12 @@ mod x86 {
     /// The CPU must support AVX2; `query` must be consistent (`keys`, `values` of `n` rows of
     /// `q.len()`, `bias` of `heads` and `n` values, `d` a multiple of 8) and `scores` hold `n`.
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn attend_avx2(query: &Query, scores: &mut [f32], out: &mut [f32]) {
+    pub(super) unsafe fn attend_avx2(
+        query: &Query,
+        scores: &mut [f32],
+        sums: &mut Vec<f64>,
+        out: &mut [f32],
+    ) {
         let width = query.q.len();
         let d = width / query.heads;
         let n = scores.len();
@@ -225,7 +285,7 @@ mod x86 {
                 unsafe { _mm256_storeu_ps(scores.as_mut_ptr().add(j0), s) };
             }
             scores_portable(query, h, blocks, scores);
-            mix_values(query, h, scores, &mut out[h * d..(h + 1) * d]);
+            mix_values(query, h, scores, sums, &mut out[h * d..(h + 1) * d]);
         }
     }
 
@@ -234,16 +294,22 @@ mod x86 {
     /// # Safety
     /// The CPU must support AVX2.
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn attend_portable_avx2(query: &Query, scores: &mut [f32], out: &mut [f32]) {
-        super::attend_portable(query, scores, out);
+    pub(super) unsafe fn attend_portable_avx2(
+        query: &Query,
+        scores: &mut [f32],
+        sums: &mut Vec<f64>,
+        out: &mut [f32],
+    ) {
+        super::attend_portable(query, scores, sums, out);
     }
 }
 
 /// Multi-head attention of one query over `n ≥ 1` keys into `out` (`[heads·d]`): per head `h`,
 /// `softmax((q_h·k_j)·scale + factor[h]·distance[j])` over the keys, then the weighted sum of
-/// the values. `scores` is scratch space.
-pub fn attend(query: &Query, scores: &mut Vec<f32>, out: &mut [f32]) {
+/// the values. `scratch` is scratch space.
+pub fn attend(query: &Query, scratch: &mut AttendScratch, out: &mut [f32]) {
     let n = query.keys.len() / query.q.len().max(1);
+    let AttendScratch { scores, sums } = scratch;
     scores.clear();
     scores.resize(n, 0.0);
     #[cfg(target_arch = "x86_64")]
@@ -252,14 +318,14 @@ pub fn attend(query: &Query, scores: &mut Vec<f32>, out: &mut [f32]) {
         if d.is_multiple_of(8) {
             // SAFETY: AVX2 was detected; the query's slices come from one cache and `d` is a
             // multiple of 8.
-            unsafe { x86::attend_avx2(query, scores, out) };
+            unsafe { x86::attend_avx2(query, scores, sums, out) };
         } else {
             // SAFETY: AVX2 was detected.
-            unsafe { x86::attend_portable_avx2(query, scores, out) };
+            unsafe { x86::attend_portable_avx2(query, scores, sums, out) };
         }
         return;
     }
-    attend_portable(query, scores, out);
+    attend_portable(query, scores, sums, out);
 }
 
 #[cfg(test)]
@@ -293,37 +359,92 @@ mod tests {
 
     #[test]
     fn attention_weights_sum_to_one_and_paths_agree() {
-        for (heads, d, n) in [(2, 5, 7), (4, 32, 157), (3, 8, 9)] {
-            let q: Vec<f32> = (0..heads * d).map(|i| (i as f32 * 0.3).sin()).collect();
-            let keys: Vec<f32> = (0..n * heads * d).map(|i| (i as f32 * 0.7).cos()).collect();
-            let values = vec![2.0f32; n * heads * d];
-            let factor: Vec<f32> = (0..heads).map(|h| -0.25 / (h + 1) as f32).collect();
-            let distance: Vec<f32> = (0..n).map(|j| (n - 1 - j) as f32).collect();
+        for wide_sums in [false, true] {
+            for (heads, d, n) in [(2, 5, 7), (4, 32, 157), (3, 8, 9)] {
+                let q: Vec<f32> = (0..heads * d).map(|i| (i as f32 * 0.3).sin()).collect();
+                let keys: Vec<f32> = (0..n * heads * d).map(|i| (i as f32 * 0.7).cos()).collect();
+                let values = vec![2.0f32; n * heads * d];
+                let factor: Vec<f32> = (0..heads).map(|h| -0.25 / (h + 1) as f32).collect();
+                let distance: Vec<f32> = (0..n).map(|j| (n - 1 - j) as f32).collect();
+                let query = Query {
+                    q: &q,
+                    keys: &keys,
+                    values: &values,
+                    heads,
+                    scale: 0.5,
+                    bias: Some((&factor, &distance)),
+                    wide_sums,
+                };
+                let mut out = vec![0.0; heads * d];
+                let mut scratch = AttendScratch::default();
+                attend(&query, &mut scratch, &mut out);
+                assert!(out.iter().all(|v| (v - 2.0).abs() < 1e-5), "{out:?}");
+                // Distinct values: the fast and portable paths give the same bits.
+                let values: Vec<f32> = (0..n * heads * d)
+                    .map(|i| (i as f32 * 0.11).sin())
+                    .collect();
+                let query = Query {
+                    values: &values,
+                    ..query
+                };
+                attend(&query, &mut scratch, &mut out);
+                let mut portable = vec![0.0; heads * d];
+                let (mut s, mut sums) = (vec![0.0; n], Vec::new());
+                attend_portable(&query, &mut s, &mut sums, &mut portable);
+                assert_eq!(
+                    portable, out,
+                    "heads {heads}, d {d}, n {n}, wide {wide_sums}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn wide_sums_keep_the_small_weights() {
+        // One dominant key and many tiny ones: the f64 sums stay within a few ulps of the exact
+        // mixture, where the f32 chains drift.
+        let (heads, d, n) = (1, 8, 1500);
+        let q = vec![1.0f32; d];
+        let keys: Vec<f32> = (0..n * d)
+            .map(|i| if i < d { 1.5 } else { ((i % 7) as f32) * 0.01 })
+            .collect();
+        let values: Vec<f32> = (0..n * d)
+            .map(|i| ((i % 13) as f32).mul_add(0.1, 1.0))
+            .collect();
+        let mut exact = vec![0.0f64; d];
+        let scale = 0.5f32;
+        let logits: Vec<f64> = (0..n)
+            .map(|j| f64::from(dot(&q, &keys[j * d..(j + 1) * d]) * scale))
+            .collect();
+        let max = logits.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let p: Vec<f64> = logits.iter().map(|l| (l - max).exp()).collect();
+        let total: f64 = p.iter().sum();
+        for (j, pj) in p.iter().enumerate() {
+            for (c, e) in exact.iter_mut().enumerate() {
+                *e += pj / total * f64::from(values[j * d + c]);
+            }
+        }
+        let err = |wide_sums| {
             let query = Query {
                 q: &q,
                 keys: &keys,
                 values: &values,
                 heads,
-                scale: 0.5,
-                bias: Some((&factor, &distance)),
+                scale,
+                bias: None,
+                wide_sums,
             };
-            let mut out = vec![0.0; heads * d];
-            let mut scores = Vec::new();
-            attend(&query, &mut scores, &mut out);
-            assert!(out.iter().all(|v| (v - 2.0).abs() < 1e-5), "{out:?}");
-            // Distinct values: the fast and portable paths give the same bits.
-            let values: Vec<f32> = (0..n * heads * d)
-                .map(|i| (i as f32 * 0.11).sin())
-                .collect();
-            let query = Query {
-                values: &values,
-                ..query
-            };
-            attend(&query, &mut scores, &mut out);
-            let mut portable = vec![0.0; heads * d];
-            let mut s = vec![0.0; n];
-            attend_portable(&query, &mut s, &mut portable);
-            assert_eq!(portable, out, "heads {heads}, d {d}, n {n}");
-        }
+            let mut out = vec![0.0; d];
+            attend(&query, &mut AttendScratch::default(), &mut out);
+            out.iter()
+                .zip(&exact)
+                .map(|(o, e)| (f64::from(*o) - e).abs())
+                .fold(0.0, f64::max)
+        };
+        let (narrow, wide) = (err(false), err(true));
+        assert!(
+            wide < 1e-6 && wide < narrow,
+            "wide {wide:.2e}, f32 {narrow:.2e}"
+        );
     }
 }

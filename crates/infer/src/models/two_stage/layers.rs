@@ -14,7 +14,7 @@ use std::ops::Range;
 use facetalk_core::ops::InvariantLinear;
 use facetalk_core::{ShapeError, Tensor, WeightsPrefix};
 
-use super::kernels::{Query, attend, gelu_in_place};
+use super::kernels::{AttendScratch, Query, attend, gelu_in_place};
 use crate::models::ModelError;
 use crate::models::layers::LayerNorm;
 
@@ -185,6 +185,8 @@ pub struct MultiHeadAttention {
     out_proj: InvariantLinear,
     heads: usize,
     scale: f32,
+    /// The softmax and value sums in `f64` ([`Query::wide_sums`]; off unless asked for).
+    wide_sums: bool,
 }
 
 impl MultiHeadAttention {
@@ -202,7 +204,39 @@ impl MultiHeadAttention {
             out_proj: load_linear(&w.pp("out_proj"), d_model, d_model, true)?,
             heads,
             scale: (1.0 / ((d_model / heads) as f64).sqrt()) as f32,
+            wide_sums: false,
         })
+    }
+
+    /// The attention from its four projections (width `q_proj.out_features()`, `heads` heads of
+    /// contiguous columns, scale `1/sqrt(d_head)`), for layouts other than `{q,k,v,out}_proj`.
+    pub fn from_parts(
+        q_proj: InvariantLinear,
+        k_proj: InvariantLinear,
+        v_proj: InvariantLinear,
+        out_proj: InvariantLinear,
+        heads: usize,
+    ) -> Self {
+        let d_model = q_proj.out_features();
+        Self {
+            q_proj,
+            k_proj,
+            v_proj,
+            out_proj,
+            heads,
+            scale: (1.0 / ((d_model / heads.max(1)) as f64).sqrt()) as f32,
+            wide_sums: false,
+        }
+    }
+
+    /// The attention with its softmax denominators and value sums accumulated in `f64`
+    /// ([`Query::wide_sums`]): for long key ranges, where the `f32` chains lose the small
+    /// weights. Still one fixed order per query, so as batch-invariant as the `f32` sums.
+    pub fn with_wide_sums(self) -> Self {
+        Self {
+            wide_sums: true,
+            ..self
+        }
     }
 
     /// Appends the keys and values of the rows `x` (`d_kv` values each) to `cache`.
@@ -224,7 +258,7 @@ impl MultiHeadAttention {
     ) -> Result<Vec<f32>, ShapeError> {
         let width = self.q_proj.out_features();
         let mut heads_out = vec![0.0f32; q.len()];
-        let mut scores = Vec::new();
+        let mut scratch = AttendScratch::default();
         let mut distances = Vec::new();
         for (r, (qi, oi)) in q
             .chunks_exact(width)
@@ -245,8 +279,9 @@ impl MultiHeadAttention {
                 heads: self.heads,
                 scale: self.scale,
                 bias: bias.map(|b| (b.neg_slopes, distances.as_slice())),
+                wide_sums: self.wide_sums,
             };
-            attend(&query, &mut scores, oi);
+            attend(&query, &mut scratch, oi);
         }
         self.out_proj.forward(&heads_out)
     }
@@ -266,6 +301,11 @@ impl FeedForward {
             linear1: load_linear(&w.pp("linear1"), d, d_ff, true)?,
             linear2: load_linear(&w.pp("linear2"), d_ff, d, true)?,
         })
+    }
+
+    /// The block from its two projections (`linear1 [d_ff, d]`, `linear2 [d, d_ff]`).
+    pub fn from_parts(linear1: InvariantLinear, linear2: InvariantLinear) -> Self {
+        Self { linear1, linear2 }
     }
 
     /// The block on every row of `x` (rows of `d`).
@@ -295,7 +335,7 @@ impl EncoderLayerState {
 }
 
 /// Which keys each position of an [`EncoderLayer`] attends: the `past` positions before it and
-/// the `future` after (`None`: unbounded), with `bias`.
+/// the `future` after (`None`: unbounded), with `bias` (`None`: plain attention).
 #[derive(Clone, Copy)]
 pub struct Band<'a> {
     /// Past positions attended.
@@ -303,7 +343,7 @@ pub struct Band<'a> {
     /// Future positions attended.
     pub future: Option<usize>,
     /// The logit bias.
-    pub bias: Bias<'a>,
+    pub bias: Option<Bias<'a>>,
 }
 
 /// `EncoderLayer` (pre-norm): `x += Attn(self_attn_norm(x))`, `x += FFN(ffn_norm(x))`.
@@ -331,6 +371,23 @@ impl EncoderLayer {
             ffn_norm: LayerNorm::load(&w.pp("ffn_norm"), d, LN_EPS)?,
             ffn: FeedForward::load(&w.pp("ffn"), d, d_ff)?,
         })
+    }
+
+    /// The layer from its parts (width `d`), for layouts other than `self_attn`/`ffn`.
+    pub fn from_parts(
+        d: usize,
+        self_attn_norm: LayerNorm,
+        self_attn: MultiHeadAttention,
+        ffn_norm: LayerNorm,
+        ffn: FeedForward,
+    ) -> Self {
+        Self {
+            width: d,
+            self_attn_norm,
+            self_attn,
+            ffn_norm,
+            ffn,
+        }
     }
 
     /// Appends the rows `x` (the next positions) and returns the outputs that became final:
@@ -368,7 +425,7 @@ impl EncoderLayer {
             state.done,
             &state.cache,
             |i| key_range(i, received, band.past, band.future),
-            Some(band.bias),
+            band.bias,
         )?;
         let mut y: Vec<f32> = state.pending_x.drain(..count * d).collect();
         state.pending_q.drain(..count * d);

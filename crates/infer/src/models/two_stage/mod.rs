@@ -5,6 +5,7 @@
 //!
 //! - [`config`]: `model.json` (`export.py`);
 //! - [`features`]: the log-mel front end (`features.py`);
+//! - [`whisper`]: the Whisper front end, its log-mel and audio encoder (`whisper.py`);
 //! - [`layers`]: attention, pre-norm layers with a key/value cache, ALiBi slopes and masks
 //!   (`models/layers.py`);
 //! - [`speech_encoder`]: the log-mel and wav2vec 2.0 speech encoders (`models/speech_encoder.py`);
@@ -27,6 +28,7 @@ pub mod speech_encoder;
 pub mod stage2;
 pub mod stream;
 pub mod vqvae;
+pub mod whisper;
 
 use std::path::Path;
 
@@ -38,6 +40,7 @@ use self::speech_encoder::{LogMelSpeechEncoder, Wav2Vec2SpeechEncoder};
 use self::stage2::{DecodeTrace, SpeechToMotion};
 pub use self::stream::{MotionStream, NotStreamable};
 use self::stream::{Pipeline, Recording, motion_frames};
+use self::whisper::WhisperEncoder;
 use super::ModelError;
 
 /// Samples per block when [`TwoStageModel::animate`] feeds a whole input through the pipeline
@@ -51,7 +54,23 @@ enum SpeechEncoder {
         frontend: LogMel,
         encoder: LogMelSpeechEncoder,
     },
+    /// The log-mel speech encoder reading Whisper's hidden states at 50 Hz.
+    Whisper {
+        frontend: WhisperEncoder,
+        normalization: config::Normalization,
+        encoder: LogMelSpeechEncoder,
+    },
     Wav2Vec2(Wav2Vec2SpeechEncoder),
+}
+
+impl SpeechEncoder {
+    /// Width of the speech encoder's output.
+    fn out_dim(&self) -> usize {
+        match self {
+            Self::LogMel { encoder, .. } | Self::Whisper { encoder, .. } => encoder.out_dim(),
+            Self::Wav2Vec2(e) => e.out_dim(),
+        }
+    }
 }
 
 /// Vertex offsets from the template, one frame of `vertex_count` offsets after another (the
@@ -85,9 +104,11 @@ pub enum Animation {
 /// Every intermediate of one run, as the parity fixtures record them.
 #[derive(Clone, Debug)]
 pub struct Trace {
-    /// Log-mel before normalisation, `[M, n_mels]` (log-mel models).
+    /// Log-mel before normalisation, `[M, n_mels]` (log-mel models); for Whisper models the
+    /// normalised log-mel its encoder reads (`whisper.log_mel`), `[M, whisper.n_mels]`.
     pub logmel: Option<Tensor>,
-    /// The front end's output, `[M, n_mels]` (log-mel models).
+    /// The front end's output (`features.features`): `[M, n_mels]` (log-mel models), or the
+    /// Whisper encoder's hidden states `[J, whisper.d_model]` (Whisper models).
     pub features: Option<Tensor>,
     /// The normalised samples (wav2vec2 models).
     pub normalized_audio: Option<Vec<f32>>,
@@ -116,17 +137,50 @@ pub struct TwoStageModel {
 
 impl TwoStageModel {
     /// Loads `dir/model.json` and the weights file it names, checking every tensor's name and
-    /// shape and the tensor count.
+    /// shape and the tensor count. A Whisper front end's weights (`frontend.whisper.weights`,
+    /// `FILE#PREFIX`) are read from the model's own weights file when `FILE` names it, else from
+    /// `FILE` relative to `dir`.
     pub fn load(dir: impl AsRef<Path>) -> Result<Self, ModelError> {
         let dir = dir.as_ref();
         let config = ModelConfig::from_file(&dir.join("model.json"))?;
         let weights = Weights::open(dir.join(&config.tensors.file))?;
-        Self::from_parts(config, &weights)
+        Self::build(config, &weights, Some(dir))
     }
 
     /// Builds the model from a parsed configuration and its weights (e.g. compiled into the
-    /// program, as [`crate::assets::default_model`] does), with the same checks as [`load`](Self::load).
+    /// program, as [`crate::assets::default_model`] does), with the same checks as [`load`](Self::load);
+    /// a Whisper front end's weights must be in `weights` (`model.safetensors#PREFIX`).
     pub fn from_parts(config: ModelConfig, weights: &Weights) -> Result<Self, ModelError> {
+        Self::build(config, weights, None)
+    }
+
+    /// The Whisper encoder of `spec` (`FILE#PREFIX`): in `weights` when `FILE` is the model's
+    /// weights file (or empty), else `dir/FILE`.
+    fn load_whisper(
+        config: &ModelConfig,
+        fe: &config::WhisperFrontEnd,
+        weights: &Weights,
+        dir: Option<&Path>,
+    ) -> Result<WhisperEncoder, ModelError> {
+        let (file, prefix) = fe.whisper.weights_spec();
+        if file.is_empty() || file == config.tensors.file {
+            return WhisperEncoder::load(&weights.prefix(prefix), &fe.whisper);
+        }
+        let Some(dir) = dir else {
+            return Err(ModelError::Config(format!(
+                "the whisper weights {:?} are not in the model's weights file {:?}",
+                fe.whisper.weights, config.tensors.file
+            )));
+        };
+        let other = Weights::open(dir.join(file))?;
+        WhisperEncoder::load(&other.prefix(prefix), &fe.whisper)
+    }
+
+    fn build(
+        config: ModelConfig,
+        weights: &Weights,
+        dir: Option<&Path>,
+    ) -> Result<Self, ModelError> {
         let count = weights.names().len();
         if count != config.tensors.count {
             return Err(ModelError::Config(format!(
@@ -140,6 +194,11 @@ impl TwoStageModel {
                 frontend: LogMel::new(fe),
                 encoder: LogMelSpeechEncoder::load(weights, enc, config.fps)?,
             },
+            (EncoderConfig::LogMel(enc), FrontEnd::Whisper(fe)) => SpeechEncoder::Whisper {
+                frontend: Self::load_whisper(&config, fe, weights, dir)?,
+                normalization: fe.normalization,
+                encoder: LogMelSpeechEncoder::load(weights, enc, config.fps)?,
+            },
             (EncoderConfig::Wav2Vec2(enc), FrontEnd::Wav2Vec2 { .. }) => {
                 SpeechEncoder::Wav2Vec2(Wav2Vec2SpeechEncoder::load(weights, enc)?)
             }
@@ -149,10 +208,7 @@ impl TwoStageModel {
                 ));
             }
         };
-        let d_enc = match &encoder {
-            SpeechEncoder::LogMel { encoder, .. } => encoder.out_dim(),
-            SpeechEncoder::Wav2Vec2(e) => e.out_dim(),
-        };
+        let d_enc = encoder.out_dim();
         let stage2 = SpeechToMotion::load(weights, arch, d_enc)?;
         let units = OutputUnits::new(&config)?;
         Ok(Self {
@@ -177,10 +233,7 @@ impl TwoStageModel {
     pub fn trace(&self, samples_16k: &[f32], style: usize) -> Result<Trace, ModelError> {
         let mut rec = Recording::default();
         let decoded = self.run(samples_16k, style, Some(&mut rec), &mut |_, _| {})?;
-        let d_enc = match &self.encoder {
-            SpeechEncoder::LogMel { encoder, .. } => encoder.out_dim(),
-            SpeechEncoder::Wav2Vec2(e) => e.out_dim(),
-        };
+        let d_enc = self.encoder.out_dim();
         let rows =
             |data: Vec<f32>, cols: usize| Tensor::from_vec([data.len() / cols.max(1), cols], data);
         let (logmel, features) = match &self.encoder {
@@ -188,6 +241,12 @@ impl TwoStageModel {
                 let n = frontend.n_mels();
                 let raw = rec.logmel.iter().map(|&v| v as f32).collect();
                 (Some(rows(raw, n)?), Some(rows(rec.features, n)?))
+            }
+            SpeechEncoder::Whisper { frontend, .. } => {
+                let n = frontend.config().n_mels;
+                let logmel = rec.logmel.iter().map(|&v| v as f32).collect();
+                let d = frontend.out_dim();
+                (Some(rows(logmel, n)?), Some(rows(rec.features, d)?))
             }
             SpeechEncoder::Wav2Vec2(_) => (None, None),
         };
@@ -251,7 +310,8 @@ impl TwoStageModel {
     }
 
     /// A stream with style `style` (see [`MotionStream`]): for models whose stream equals their
-    /// offline output — a log-mel front end with `causal` or `none` normalisation and a bounded
+    /// offline output — a log-mel front end with `causal` or `none` normalisation, or a Whisper
+    /// front end with `causal` normalisation and a bounded `lookahead_frames`, and a bounded
     /// encoder look-ahead. Others give [`ModelError::NotStreamable`] with the reason.
     pub fn stream(&self, style: usize) -> Result<MotionStream<'_>, ModelError> {
         self.check_style(style)?;

@@ -161,7 +161,7 @@ impl LogMelSpeechEncoder {
             let band = Band {
                 past: self.cfg.left_context,
                 future: self.layer_lookahead(l),
-                bias,
+                bias: Some(bias),
             };
             x = layer.push(layer_state, &x, complete, band)?;
         }

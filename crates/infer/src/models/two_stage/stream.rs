@@ -12,7 +12,10 @@
 //!
 //! A frame is final once the audio up to its look-ahead has arrived: the newest mel frame it
 //! reads (`c + R`, a 25 ms window ending `10·R + 25` ms after the frame at most) for the motion
-//! frame `lookahead_frames + align_right` frames later ([`MotionStream::samples_needed`]).
+//! frame `lookahead_frames + align_right` frames later ([`MotionStream::samples_needed`]). With a
+//! Whisper front end the speech encoder reads Whisper frames (50 Hz) instead, and Whisper frame
+//! `w = c + R` is final once its own look-ahead has arrived (`320·(w + n_layers·L) + 520`
+//! samples, `L` = `frontend.whisper.lookahead_frames`; see [`super::whisper`]).
 
 use std::fmt;
 
@@ -23,6 +26,7 @@ use super::config::ModelConfig;
 use super::features::LogMelStream;
 use super::speech_encoder::{LogMelEncoderState, LogMelSpeechEncoder, Wav2Vec2SpeechEncoder};
 use super::stage2::{DecodeTrace, Decoded, DecoderState, SpeechToMotion};
+use super::whisper::{WhisperConfig, WhisperStream};
 use super::{OutputUnits, SpeechEncoder};
 use crate::models::ModelError;
 
@@ -45,6 +49,12 @@ pub enum NotStreamable {
          is final before the end of the audio"
     )]
     UnboundedLookahead,
+    /// The Whisper front end attends to every future frame.
+    #[error(
+        "the Whisper front end's look-ahead is unbounded (`frontend.whisper.lookahead_frames: \
+         null`), so no frame is final before the end of the audio"
+    )]
+    UnboundedFrontEndLookahead,
     /// The wav2vec 2.0 encoder needs the whole clip.
     #[error(
         "the wav2vec 2.0 speech encoder normalises its input over the whole clip and attends to \
@@ -61,6 +71,12 @@ enum EncoderRun<'m> {
         encoder: &'m LogMelSpeechEncoder,
         state: LogMelEncoderState,
     },
+    /// Incremental: the Whisper front end and the speech encoder's state.
+    Whisper {
+        frontend: Box<WhisperStream<'m>>,
+        encoder: &'m LogMelSpeechEncoder,
+        state: LogMelEncoderState,
+    },
     /// wav2vec 2.0 sees the whole clip: the samples are kept until the end.
     Wav2Vec2 {
         encoder: &'m Wav2Vec2SpeechEncoder,
@@ -71,9 +87,9 @@ enum EncoderRun<'m> {
 /// Every intermediate of a traced run, accumulated as the rows are computed.
 #[derive(Debug, Default)]
 pub(super) struct Recording {
-    /// Un-normalised log-mel rows.
+    /// Un-normalised log-mel rows (Whisper: the normalised log-mel its encoder reads).
     pub logmel: Vec<f64>,
-    /// Normalised log-mel rows.
+    /// Normalised log-mel rows (Whisper: its hidden states).
     pub features: Vec<f32>,
     /// wav2vec 2.0 input after normalisation.
     pub normalized_audio: Option<Vec<f32>>,
@@ -123,6 +139,15 @@ impl<'m> Pipeline<'m> {
         let encoder = match encoder {
             SpeechEncoder::LogMel { frontend, encoder } => EncoderRun::LogMel {
                 frontend: Box::new(frontend.stream_over(samples)),
+                encoder,
+                state: encoder.start(),
+            },
+            SpeechEncoder::Whisper {
+                frontend,
+                normalization,
+                encoder,
+            } => EncoderRun::Whisper {
+                frontend: Box::new(WhisperStream::over(frontend, samples, *normalization)),
                 encoder,
                 state: encoder.start(),
             },
@@ -188,6 +213,20 @@ impl<'m> Pipeline<'m> {
                 }
                 encoder.push(state, &mel, frames, complete)?
             }
+            EncoderRun::Whisper {
+                frontend,
+                encoder,
+                state,
+            } => {
+                let mut logmel = rec.as_ref().map(|_| Vec::new());
+                let hidden = frontend.push(samples, complete, logmel.as_mut())?;
+                if let Some(r) = rec.as_deref_mut() {
+                    r.logmel
+                        .extend(logmel.iter().flatten().map(|&v| f64::from(v)));
+                    r.features.extend_from_slice(&hidden);
+                }
+                encoder.push(state, &hidden, frames, complete)?
+            }
             EncoderRun::Wav2Vec2 {
                 encoder,
                 samples: kept,
@@ -220,6 +259,13 @@ impl<'m> Pipeline<'m> {
     pub(super) fn held(&self) -> Vec<usize> {
         let mut held = match &self.encoder {
             EncoderRun::LogMel { state, .. } => state.held(),
+            EncoderRun::Whisper {
+                frontend, state, ..
+            } => {
+                let mut held = frontend.held();
+                held.extend(state.held());
+                held
+            }
             EncoderRun::Wav2Vec2 { .. } => Vec::new(),
         };
         held.extend(self.decoder.held());
@@ -236,11 +282,57 @@ pub struct MotionStream<'m> {
     pipeline: Pipeline<'m>,
     encoder: &'m LogMelSpeechEncoder,
     lookahead_frames: usize,
-    hop_length: usize,
-    win_length: usize,
+    timing: FeatureTiming,
     fps: u32,
     units: OutputUnits,
     emitted: usize,
+}
+
+/// When the speech encoder's input frames are final in a stream.
+#[derive(Clone, Debug)]
+enum FeatureTiming {
+    /// Log-mel frame `k` once its window `160k .. 160k + 400` has arrived.
+    LogMel {
+        hop_length: usize,
+        win_length: usize,
+    },
+    /// Whisper frame `w` once [`WhisperConfig::samples_needed`] samples have arrived.
+    Whisper(WhisperConfig),
+}
+
+impl FeatureTiming {
+    /// The samples that must have arrived for the first `frames` feature frames to be final.
+    fn samples_for(&self, frames: usize) -> usize {
+        if frames == 0 {
+            return 0;
+        }
+        match self {
+            Self::LogMel {
+                hop_length,
+                win_length,
+            } => (frames - 1) * hop_length + win_length,
+            // A stream exists only with a bounded look-ahead.
+            Self::Whisper(cfg) => cfg.samples_needed(frames - 1).unwrap_or(usize::MAX),
+        }
+    }
+
+    /// The audio the newest feature frame a motion frame reads (`c + R`) waits for past the
+    /// motion frame's time, at most, in ms: `10·R + 25` (log-mel), or `20·R` and the Whisper
+    /// frame's own look-ahead.
+    fn lookahead_ms(&self, right_frames: i64) -> f64 {
+        let rate = f64::from(SAMPLE_RATE);
+        let right = right_frames as f64;
+        match self {
+            Self::LogMel {
+                hop_length,
+                win_length,
+            } => 1000.0 * (right * *hop_length as f64 + *win_length as f64) / rate,
+            Self::Whisper(cfg) => {
+                cfg.lookahead_ms().unwrap_or(f64::INFINITY)
+                    + 1000.0 * right / f64::from(super::whisper::FEATURE_RATE)
+            }
+        }
+    }
 }
 
 impl<'m> MotionStream<'m> {
@@ -252,24 +344,55 @@ impl<'m> MotionStream<'m> {
         style: usize,
         units: OutputUnits,
     ) -> Result<Self, NotStreamable> {
-        let SpeechEncoder::LogMel { frontend, encoder } = encoder else {
-            return Err(NotStreamable::Wav2Vec2Encoder);
+        let (run, encoder, timing) = match encoder {
+            SpeechEncoder::LogMel { frontend, encoder } => {
+                encoder
+                    .config()
+                    .lookahead_frames
+                    .ok_or(NotStreamable::UnboundedLookahead)?;
+                let run = EncoderRun::LogMel {
+                    frontend: Box::new(frontend.stream()?),
+                    encoder,
+                    state: encoder.start(),
+                };
+                let timing = FeatureTiming::LogMel {
+                    hop_length: frontend.config().hop_length,
+                    win_length: frontend.config().win_length,
+                };
+                (run, encoder, timing)
+            }
+            SpeechEncoder::Whisper {
+                frontend,
+                normalization,
+                encoder,
+            } => {
+                let whisper = WhisperStream::new(frontend, *normalization)?;
+                encoder
+                    .config()
+                    .lookahead_frames
+                    .ok_or(NotStreamable::UnboundedLookahead)?;
+                let run = EncoderRun::Whisper {
+                    frontend: Box::new(whisper),
+                    encoder,
+                    state: encoder.start(),
+                };
+                (
+                    run,
+                    encoder,
+                    FeatureTiming::Whisper(frontend.config().clone()),
+                )
+            }
+            SpeechEncoder::Wav2Vec2(_) => return Err(NotStreamable::Wav2Vec2Encoder),
         };
         let lookahead = encoder
             .config()
             .lookahead_frames
             .ok_or(NotStreamable::UnboundedLookahead)?;
-        let run = EncoderRun::LogMel {
-            frontend: Box::new(frontend.stream()?),
-            encoder,
-            state: encoder.start(),
-        };
         Ok(Self {
             pipeline: Pipeline::with_encoder(config, run, stage2, style),
             encoder,
             lookahead_frames: lookahead + config.architecture.align_right,
-            hop_length: frontend.config().hop_length,
-            win_length: frontend.config().win_length,
+            timing,
             fps: config.fps,
             units,
             emitted: 0,
@@ -310,28 +433,23 @@ impl<'m> MotionStream<'m> {
     }
 
     /// The samples that must have arrived before frame `frame` is returned: those of the motion
-    /// frame `lookahead_frames + align_right` frames later, and the newest mel window that one
-    /// reads.
+    /// frame `g = frame + lookahead_frames + align_right`, and those that make the newest
+    /// feature frame `g` reads (`c_g + R`) final — its mel window (log-mel front end), or
+    /// `320·(c_g + R + n_layers·L) + 520` with a Whisper front end of look-ahead `L`.
     pub fn samples_needed(&self, frame: usize) -> usize {
         let g = frame + self.lookahead_frames;
         let rate = u64::from(SAMPLE_RATE);
         let for_frame = ((g as u64 + 1) * rate).div_ceil(u64::from(self.fps)) as usize;
-        let mel = self.encoder.mel_frames_needed(g);
-        let for_mel = if mel == 0 {
-            0
-        } else {
-            (mel - 1) * self.hop_length + self.win_length
-        };
-        for_frame.max(for_mel)
+        let for_features = self.timing.samples_for(self.encoder.mel_frames_needed(g));
+        for_frame.max(for_features)
     }
 
     /// The audio a frame waits for past its own time, at most, in milliseconds
-    /// (`lookahead.total_ms` of `model.json`): the newest mel window (`10·R + 25` ms) and
-    /// `lookahead_frames + align_right` motion frames.
+    /// (`lookahead.total_ms` of `model.json`): the newest feature frame (the mel window,
+    /// `10·R + 25` ms; Whisper: `20·R` ms and the Whisper frame's own look-ahead,
+    /// `32.5 + 20·n_layers·L` ms) and `lookahead_frames + align_right` motion frames.
     pub fn lookahead_ms(&self) -> f64 {
-        let rate = f64::from(SAMPLE_RATE);
-        let right = self.encoder.config().right_frames as f64;
-        1000.0 * (right * self.hop_length as f64 + self.win_length as f64) / rate
+        self.timing.lookahead_ms(self.encoder.config().right_frames)
             + 1000.0 * self.lookahead_frames as f64 / f64::from(self.fps)
     }
 }
@@ -364,6 +482,29 @@ mod tests {
             let frames = pipeline.push(&second, None).unwrap().motion.len();
             assert!(frames >= 26, "second {s}: {frames} frames");
             let held = pipeline.held();
+            assert!(held.iter().all(|&h| h <= bound), "second {s}: {held:?}");
+        }
+    }
+
+    /// The same with a Whisper front end (band of 6 past and 1 future frames, 2 blocks):
+    /// the Whisper blocks' caches stay within twice their band too.
+    #[test]
+    fn whisper_caches_are_bounded_by_the_windows() {
+        let model = fixture("tiny_whisper_two_stage");
+        // Windows: Whisper band 6 + 1, speech encoder left context 10 (+ look-ahead 1),
+        // decoder self-attention 20, prior decoder 8.
+        let bound = 2 * (20 + 2);
+        let mut pipeline =
+            super::Pipeline::offline(&model.config, &model.encoder, &model.stage2, &[], 0);
+        let second: Vec<f32> = (0..16000).map(|i| (i as f32 * 0.05).sin() * 0.3).collect();
+        for s in 0..30 {
+            let frames = pipeline.push(&second, None).unwrap().motion.len();
+            assert!(frames >= 26, "second {s}: {frames} frames");
+            let held = pipeline.held();
+            assert!(
+                held[..2].iter().all(|&h| h <= 2 * 8),
+                "second {s}: {held:?}"
+            );
             assert!(held.iter().all(|&h| h <= bound), "second {s}: {held:?}");
         }
     }

@@ -125,10 +125,10 @@ impl Prior {
         let band = Band {
             past: self.cfg.decoder_window,
             future: Some(0),
-            bias: Bias {
+            bias: Some(Bias {
                 neg_slopes: &self.neg_slopes,
                 distance: Distance::Past,
-            },
+            }),
         };
         for (layer, layer_state) in self.layers.iter().zip(&mut state.layers) {
             y = layer.push(layer_state, &y, false, band)?;
