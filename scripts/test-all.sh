@@ -16,6 +16,13 @@ cargo fmt --all -- --check
 echo "== cargo clippy"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
+# The player without its default `audio` feature (no ALSA): the silent output must stay in step.
+echo "== cargo clippy -p facetalk-viewer --no-default-features"
+cargo clippy -p facetalk-viewer --no-default-features --all-targets --locked -- -D warnings
+
+echo "== cargo doc"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
+
 echo "== cargo test"
 cargo test --workspace --locked
 

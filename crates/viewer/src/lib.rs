@@ -13,7 +13,8 @@
 //!   one);
 //! - [`stage`]: a posed face on the GPU with its camera;
 //! - [`waveform`], [`recent`]: the waveform overview and the recent files;
-//! - [`contact_sheet`], [`video`], [`bench`]: headless outputs and the frame-rate benchmark.
+//! - [`contact_sheet`], [`video`], [`bench`](mod@bench): headless outputs and the frame-rate
+//!   benchmark.
 
 pub mod app;
 pub mod audio_out;

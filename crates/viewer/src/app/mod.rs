@@ -2,8 +2,8 @@
 //! curves, hand posing, and the speech panel. Work that takes time (decoding audio, running a
 //! model) runs as a [`Job`] on a background thread while the UI shows its progress.
 //!
-//! UI code collects [`Action`]s while drawing and applies them afterwards, so that drawing never
-//! holds borrows of the state it changes.
+//! UI code collects actions (`Action`) while drawing and applies them afterwards, so that drawing
+//! never holds borrows of the state it changes.
 
 mod browser;
 mod curves;

@@ -408,7 +408,7 @@ impl FaceRenderer {
         }
     }
 
-    /// Uploads a mesh; see [`GpuFace::new`].
+    /// Uploads `mesh` at its rest pose, as a [`GpuFace`].
     pub fn upload(&self, device: &wgpu::Device, mesh: &facetalk_core::Mesh) -> GpuFace {
         GpuFace::new(device, &self.view_layout, &self.surface_layout, mesh)
     }

@@ -1,7 +1,7 @@
 //! The model run incrementally over one utterance: audio in, in chunks of any size, and each
 //! motion frame out as soon as it is final.
 //!
-//! [`Pipeline`] chains the incremental stages — the log-mel front end frame by frame with its
+//! `Pipeline` chains the incremental stages — the log-mel front end frame by frame with its
 //! running normalisation, the speech encoder (each motion frame gathered once its mel window has
 //! arrived, each layer's output once its look-ahead has arrived, key/value caches bounded by
 //! `left_context`), `audio_feature_map` and the cross-attention keys, and the autoregressive
