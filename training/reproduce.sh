@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# Trains the default model and the ablations from a fixed seed, exports them and writes
+# Trains the default model (two-stage on the Whisper front end, its checkpoint chosen on real
+# speech: needs training/data/real_speech from `python -m training.real_speech.fetch`) and the
+# ablations from a fixed seed, exports them and writes
 # training/results/ablations.json. Builds the corpus first when CORPUS_DIR does not exist.
 #
 # Usage: training/reproduce.sh [CORPUS_DIR] [--set KEY=VALUE ...]
@@ -27,17 +29,22 @@ PRIOR_RESULTS=${PRIOR_RESULTS:-training/results/prior_reconstruction.json}
 . training/pipeline.sh
 build_corpus_if_missing
 
+whisper_weights_if_missing
 default_chain() {
   stage stage1 stage1_arkit stage1_arkit "$@"
-  STAGE1=stage1_arkit stage stage2 stage2_arkit two_stage "$@"
-  export_model two_stage
+  STAGE1=stage1_arkit stage stage2 stage2_whisper two_stage_whisper --set train.keep_checkpoints=true "$@"
+  select_on_real_speech two_stage_whisper
+  # the log-mel front end (assets/model_logmel, the fast option) against the same prior
+  [ "${DEFAULT_ONLY:-0}" = 1 ] || { STAGE1=stage1_arkit stage stage2 stage2_arkit two_stage "$@" && export_model two_stage; }
 }
 if [ "${DEFAULT_ONLY:-0}" = 1 ]; then
   time default_chain "$@"
-  echo "default model: $OUT/export/two_stage"
+  echo "default model (assets/model): $OUT/export/two_stage_whisper"
   exit 0
 fi
 ablation_chain() {
+  stage stage2 stage2_whisper no_codebook_whisper --set model.system=no_codebook --set train.keep_checkpoints=true "$@" \
+    && select_on_real_speech no_codebook_whisper
   stage stage2 no_codebook no_codebook "$@" && export_model no_codebook
   stage stage2 voca_style voca_style "$@" && export_model voca_style
 }
@@ -55,6 +62,7 @@ for pid in $a $b $c; do wait "$pid" || status=1; done
 echo "training: ${SECONDS} s"
 [ $status = 0 ] || exit 1
 "$PY" -m facetalk_train.evaluate --data "$CORPUS" --out "$RESULTS" \
+  --system "two_stage_whisper=$OUT/export/two_stage_whisper" --system "no_codebook_whisper=$OUT/export/no_codebook_whisper" \
   --system "two_stage=$OUT/export/two_stage" --system "no_codebook=$OUT/export/no_codebook" \
   --system "voca_style=$OUT/export/voca_style" --system "two_stage_vertex=$OUT/export/two_stage_vertex"
 "$PY" -m facetalk_train.evaluate --data "$CORPUS" --out "$PRIOR_RESULTS" \

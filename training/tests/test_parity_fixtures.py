@@ -31,7 +31,7 @@ def assert_close_json(a, b, path="io.json"):
 
 def test_committed_fixtures_are_reproduced(tmp_path):
     total = sum(p.stat().st_size for p in OUT.rglob("*") if p.is_file())
-    assert total <= 2 * 1024 * 1024
+    assert total <= 3 * 1024 * 1024  # the default model's case holds 384-wide Whisper features
     for name, spec in CASES.items():
         committed = OUT / name
         meta = json.loads((committed / "io.json").read_text())

@@ -1,7 +1,7 @@
 //! The shipped default model (`assets/model`, compiled in by `facetalk_infer::assets`): it loads
 //! from the binary, says what it is, matches PyTorch on the shipped sample
 //! (`tests/fixtures/model/default_model`, written by `make_parity_fixtures.py`), and moves the
-//! default head's lips the way speech does on that sample.
+//! default head's lips the way speech does on that sample and on a real recording.
 
 use std::path::Path;
 
@@ -37,14 +37,19 @@ fn describes_itself() {
         ARKIT_NAMES
     );
     assert!(c.styles.iter().any(|s| s == "neutral"), "{:?}", c.styles);
-    let FrontEnd::LogMel(fe) = &c.frontend else {
-        panic!("the default model reads log-mel features");
+    let FrontEnd::Whisper(fe) = &c.frontend else {
+        panic!("the default model hears speech through the Whisper front end");
     };
     assert_eq!(
         fe.normalization,
         Normalization::Causal,
         "streaming must equal offline"
     );
+    // A bounded band, and the total look-ahead within the 200 ms budget of the model card.
+    assert_eq!(fe.whisper.lookahead_frames, Some(1));
+    assert_eq!(fe.whisper.left_context, Some(100));
+    let total = model.stream(0).unwrap().lookahead_ms();
+    assert!(total <= 200.0, "look-ahead {total} ms");
 }
 
 #[test]
@@ -151,6 +156,66 @@ fn speaks_the_sample_sentence() {
         opened == open_vowels,
         "mouth opened at only {opened} of {open_vowels} open vowels"
     );
+}
+
+/// A real recording (`tests/fixtures/real_speech`, a person saying "go forward ten meters",
+/// never trained on): the lips seal on its /m/, open on its open vowel and rest in its pauses.
+#[test]
+fn seals_on_a_real_recording() {
+    let dir = root().join("tests/fixtures/real_speech");
+    let model = default_model().unwrap();
+    let neutral = model
+        .config()
+        .styles
+        .iter()
+        .position(|s| s == "neutral")
+        .unwrap();
+    let audio = load_audio_16k(&dir.join("pocketsphinx_goforward.wav")).unwrap();
+    let Animation::Blendshapes(motion) = model.animate(&audio.samples, neutral).unwrap() else {
+        panic!("an ARKit model");
+    };
+    let gaps = lip_gaps_mm(&motion.frames);
+    let jaw = motion.names.iter().position(|n| n == "jawOpen").unwrap();
+    let tsv = std::fs::read_to_string(dir.join("pocketsphinx_goforward.tsv")).unwrap();
+    let phones = parse_phone_tsv(&tsv).unwrap();
+    let frames = |start: f64, end: f64| {
+        let a = ((start * 30.0).floor() as usize).saturating_sub(1);
+        let b = ((end * 30.0).ceil() as usize + 1).min(gaps.len());
+        a..b
+    };
+    let (mut checked_m, mut checked_ao, mut pause_frames) = (false, false, 0);
+    for p in &phones {
+        let label = p.phone.to_string();
+        let window = &gaps[frames(p.start_secs, p.end_secs)];
+        let min = window.iter().copied().fold(f32::INFINITY, f32::min);
+        let max = window.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        match label.as_str() {
+            "M" => {
+                assert!(min <= 1.0, "the lips stay {min:.2} mm apart on the /m/ of 'meters'");
+                checked_m = true;
+            }
+            "AO" => {
+                assert!(max >= 6.0, "the mouth opens only {max:.2} mm on the /ao/ of 'forward'");
+                checked_ao = true;
+            }
+            _ if p.phone.is_silence() && p.end_secs - p.start_secs >= 0.15 => {
+                // as validate_real: the pause less its first 100 ms, gap ≤ 2 mm, jawOpen ≤ 0.1
+                let a = ((p.start_secs + 0.1) * 30.0).ceil() as usize;
+                let b = ((p.end_secs * 30.0).ceil() as usize).min(gaps.len());
+                for f in a..b {
+                    assert!(
+                        gaps[f] <= 2.0 && motion.frames[f][jaw] <= 0.1,
+                        "frame {f} of a pause: gap {:.2} mm, jawOpen {:.3}",
+                        gaps[f],
+                        motion.frames[f][jaw]
+                    );
+                    pause_frames += 1;
+                }
+            }
+            _ => {}
+        }
+    }
+    assert!(checked_m && checked_ao && pause_frames > 20, "{pause_frames} pause frames");
 }
 
 #[test]
