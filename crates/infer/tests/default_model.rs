@@ -191,11 +191,17 @@ fn seals_on_a_real_recording() {
         let max = window.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         match label.as_str() {
             "M" => {
-                assert!(min <= 1.0, "the lips stay {min:.2} mm apart on the /m/ of 'meters'");
+                assert!(
+                    min <= 1.0,
+                    "the lips stay {min:.2} mm apart on the /m/ of 'meters'"
+                );
                 checked_m = true;
             }
             "AO" => {
-                assert!(max >= 6.0, "the mouth opens only {max:.2} mm on the /ao/ of 'forward'");
+                assert!(
+                    max >= 6.0,
+                    "the mouth opens only {max:.2} mm on the /ao/ of 'forward'"
+                );
                 checked_ao = true;
             }
             _ if p.phone.is_silence() && p.end_secs - p.start_secs >= 0.15 => {
@@ -215,7 +221,10 @@ fn seals_on_a_real_recording() {
             _ => {}
         }
     }
-    assert!(checked_m && checked_ao && pause_frames > 20, "{pause_frames} pause frames");
+    assert!(
+        checked_m && checked_ao && pause_frames > 20,
+        "{pause_frames} pause frames"
+    );
 }
 
 #[test]
