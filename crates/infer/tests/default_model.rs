@@ -208,12 +208,13 @@ fn seals_on_a_real_recording() {
                 // as validate_real: the pause less its first 100 ms, gap ≤ 2 mm, jawOpen ≤ 0.1
                 let a = ((p.start_secs + 0.1) * 30.0).ceil() as usize;
                 let b = ((p.end_secs * 30.0).ceil() as usize).min(gaps.len());
-                for f in a..b {
+                for (f, (gap, weights)) in
+                    gaps.iter().zip(&motion.frames).enumerate().take(b).skip(a)
+                {
                     assert!(
-                        gaps[f] <= 2.0 && motion.frames[f][jaw] <= 0.1,
-                        "frame {f} of a pause: gap {:.2} mm, jawOpen {:.3}",
-                        gaps[f],
-                        motion.frames[f][jaw]
+                        *gap <= 2.0 && weights[jaw] <= 0.1,
+                        "frame {f} of a pause: gap {gap:.2} mm, jawOpen {:.3}",
+                        weights[jaw]
                     );
                     pause_frames += 1;
                 }
