@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use facetalk_core::arkit::ARKIT_NAMES;
-use facetalk_core::{Tensor, Weights};
+use facetalk_core::{Motion, Tensor, Weights};
 use facetalk_infer::assets::{default_head, default_head_regions, default_model};
 use facetalk_infer::audio::load_audio_16k;
 use facetalk_infer::models::two_stage::Animation;
@@ -104,8 +104,9 @@ fn lip_gaps_mm(weights: &[Vec<f32>]) -> Vec<f32> {
         .collect()
 }
 
-#[test]
-fn speaks_the_sample_sentence() {
+/// The default model's ARKit motion of a speech file in the `neutral` style (the CLI's default),
+/// with the number of 16 kHz samples it was made from.
+fn animate_neutral(path: &Path) -> (Motion, usize) {
     let model = default_model().unwrap();
     let neutral = model
         .config()
@@ -113,11 +114,17 @@ fn speaks_the_sample_sentence() {
         .iter()
         .position(|s| s == "neutral")
         .unwrap();
-    let audio = load_audio_16k(&root().join("assets/samples/hello.wav")).unwrap();
+    let audio = load_audio_16k(path).unwrap();
     let Animation::Blendshapes(motion) = model.animate(&audio.samples, neutral).unwrap() else {
         panic!("an ARKit model");
     };
-    assert_eq!(motion.frames.len(), audio.samples.len() * 30 / 16000);
+    (motion, audio.samples.len())
+}
+
+#[test]
+fn speaks_the_sample_sentence() {
+    let (motion, samples) = animate_neutral(&root().join("assets/samples/hello.wav"));
+    assert_eq!(motion.frames.len(), samples * 30 / 16000);
     let column = |name: &str| motion.names.iter().position(|n| n == name).unwrap();
     let (jaw, close) = (column("jawOpen"), column("mouthClose"));
     for f in &motion.frames {
@@ -163,17 +170,7 @@ fn speaks_the_sample_sentence() {
 #[test]
 fn seals_on_a_real_recording() {
     let dir = root().join("tests/fixtures/real_speech");
-    let model = default_model().unwrap();
-    let neutral = model
-        .config()
-        .styles
-        .iter()
-        .position(|s| s == "neutral")
-        .unwrap();
-    let audio = load_audio_16k(&dir.join("pocketsphinx_goforward.wav")).unwrap();
-    let Animation::Blendshapes(motion) = model.animate(&audio.samples, neutral).unwrap() else {
-        panic!("an ARKit model");
-    };
+    let (motion, _) = animate_neutral(&dir.join("pocketsphinx_goforward.wav"));
     let gaps = lip_gaps_mm(&motion.frames);
     let jaw = motion.names.iter().position(|n| n == "jawOpen").unwrap();
     let tsv = std::fs::read_to_string(dir.join("pocketsphinx_goforward.tsv")).unwrap();
