@@ -1,7 +1,7 @@
 """Export for the Rust runtime: ``model.safetensors`` + ``model.json``, byte-for-byte deterministic.
 
-``model.safetensors``: float32 (``frontend.whisper.*``: float16), contiguous, tensor names = the model's ``state_dict`` keys (sorted
-by the format), minus what inference never reads: the stage-1 encoder (``prior.encoder.*``) and the
+``model.safetensors``: float32 (``frontend.whisper.*``: float16), contiguous, tensor names = the
+model's ``state_dict`` keys (sorted by the format), minus what inference never reads: the stage-1 encoder (``prior.encoder.*``) and the
 codebook usage statistics (``prior.quantizer.usage``). Metadata: ``{"format": "pt"}`` only (the
 format writes its metadata map in hash order, so a second entry would make the bytes vary).
 
@@ -23,7 +23,8 @@ format writes its metadata map in hash order, so a second entry would make the b
                       (float16, as published; ``frontend.whisper.weights`` says so)
     lookahead         {encoder_frames, gather_right_frames, decoder_frames, total_ms}: audio needed
                       past a frame's time before it is final (the mel window of the gather, the
-                      encoder's look-ahead, and the decoder's alignment window ``align_right``)
+                      encoder's look-ahead, and the decoder's alignment window ``align_right``);
+                      a whisper front end adds ``frontend_ms``, its frames' own look-ahead
     architecture      the model config (Stage2Config / VocaStyleConfig / VQVAEConfig fields),
                       with the speech encoder under "encoder" and the stage-1 prior under "prior"
     tensors           {file, sha256, count}
