@@ -8,15 +8,11 @@
 //! 5. `ln(max(E, 1e-10))`;
 //! 6. per-bin normalisation: over the utterance, causal with a prior, or none.
 
-use std::f64::consts::PI;
-use std::sync::Arc;
-
 use facetalk_core::Tensor;
-use realfft::num_complex::Complex;
-use realfft::{RealFftPlanner, RealToComplex};
 
 use super::NotStreamable;
 use super::config::{LogMelFrontEnd, Normalization};
+use super::mel_spectrum::{MelSpectrum, SpectrumScratch};
 
 /// The HTK mel scale, `2595·log10(1 + f/700)`.
 fn hz_to_mel(f: f64) -> f64 {
@@ -31,12 +27,7 @@ fn mel_to_hz(m: f64) -> f64 {
 /// The front end with its window, filterbank and DFT plan built once.
 pub struct LogMel {
     config: LogMelFrontEnd,
-    window: Vec<f64>,
-    /// `[n_mels][n_bins]`.
-    filters: Vec<Vec<f64>>,
-    /// Each filter's non-zero bins.
-    bands: Vec<Band>,
-    fft: Arc<dyn RealToComplex<f64>>,
+    spectrum: MelSpectrum,
 }
 
 impl std::fmt::Debug for LogMel {
@@ -50,10 +41,6 @@ impl std::fmt::Debug for LogMel {
 impl LogMel {
     /// The front end of a validated configuration ([`LogMelFrontEnd::validate`]).
     pub fn new(config: &LogMelFrontEnd) -> Self {
-        let n = config.win_length;
-        let window = (0..n)
-            .map(|i| 0.5 - 0.5 * (2.0 * PI * i as f64 / n as f64).cos())
-            .collect();
         let (lo, hi) = (hz_to_mel(config.f_min), hz_to_mel(config.f_max));
         let points: Vec<f64> = (0..config.n_mels + 2)
             .map(|j| mel_to_hz(lo + j as f64 * (hi - lo) / (config.n_mels + 1) as f64))
@@ -73,24 +60,9 @@ impl LogMel {
                     .collect()
             })
             .collect();
-        let bands = filters
-            .iter()
-            .map(|f| {
-                let first = f.iter().position(|&w| w != 0.0).unwrap_or(0);
-                let end = f
-                    .iter()
-                    .rposition(|&w| w != 0.0)
-                    .map_or(first, |last| last + 1);
-                Band { first, end }
-            })
-            .collect();
-        let fft = RealFftPlanner::<f64>::new().plan_fft_forward(config.n_fft);
         Self {
             config: config.clone(),
-            window,
-            filters,
-            bands,
-            fft,
+            spectrum: MelSpectrum::new(config.n_fft, filters),
         }
     }
 
@@ -115,45 +87,27 @@ impl LogMel {
 
     /// The periodic Hann window (`f64`).
     pub fn window(&self) -> &[f64] {
-        &self.window
+        self.spectrum.window()
     }
 
     /// The filterbank, `n_mels` rows of `n_fft/2 + 1` weights (`f64`).
     pub fn filters(&self) -> &[Vec<f64>] {
-        &self.filters
+        self.spectrum.filters()
     }
 
     /// Steps 1–5 for one frame of `win_length` samples into `out` (`n_mels` values).
-    fn frame_into(&self, frame: &[f32], scratch: &mut FrameScratch, out: &mut [f64]) {
-        for ((x, &s), &w) in scratch.input.iter_mut().zip(frame).zip(&self.window) {
-            *x = f64::from(s) * w;
-        }
-        self.fft
-            .process_with_scratch(&mut scratch.input, &mut scratch.spectrum, &mut scratch.fft)
-            .expect("the buffers come from the plan");
-        for (p, c) in scratch.power.iter_mut().zip(&scratch.spectrum) {
-            *p = c.re * c.re + c.im * c.im;
-        }
+    fn frame_into(&self, frame: &[f32], scratch: &mut SpectrumScratch, out: &mut [f64]) {
         let floor = self.config.log_floor;
-        for ((o, filter), band) in out.iter_mut().zip(&self.filters).zip(&self.bands) {
-            // The filter's zero weights add exact zeros: summing its support alone gives the
-            // full product's value.
-            let energy: f64 = filter[band.first..band.end]
-                .iter()
-                .zip(&scratch.power[band.first..band.end])
-                .map(|(w, p)| w * p)
-                .sum();
-            *o = energy.max(floor).ln();
+        for (o, &e) in out
+            .iter_mut()
+            .zip(self.spectrum.energies(|n| frame[n], scratch))
+        {
+            *o = e.max(floor).ln();
         }
     }
 
-    fn scratch(&self) -> FrameScratch {
-        FrameScratch {
-            input: self.fft.make_input_vec(),
-            spectrum: self.fft.make_output_vec(),
-            fft: self.fft.make_scratch_vec(),
-            power: vec![0.0; self.config.n_fft / 2 + 1],
-        }
+    fn scratch(&self) -> SpectrumScratch {
+        self.spectrum.scratch()
     }
 
     /// Steps 1–5: the un-normalised log-mel of every frame, `M` rows of `n_mels` values (`f64`).
@@ -250,21 +204,6 @@ impl LogMel {
             }
         })
     }
-}
-
-/// Buffers of one frame's DFT.
-struct FrameScratch {
-    input: Vec<f64>,
-    spectrum: Vec<Complex<f64>>,
-    fft: Vec<Complex<f64>>,
-    power: Vec<f64>,
-}
-
-/// The bins `first .. end` where a mel filter is non-zero.
-#[derive(Clone, Copy, Debug)]
-struct Band {
-    first: usize,
-    end: usize,
 }
 
 /// The mean and population variance per column of `n` columns of the rows `visit` hands out,
@@ -375,7 +314,7 @@ pub struct LogMelStream<'a> {
     buffer_start: usize,
     next_frame: usize,
     normalizer: FrameNormalizer,
-    scratch: FrameScratch,
+    scratch: SpectrumScratch,
     raw: Vec<f64>,
 }
 

@@ -24,6 +24,7 @@ pub mod config;
 pub mod features;
 pub mod kernels;
 pub mod layers;
+mod mel_spectrum;
 pub mod speech_encoder;
 pub mod stage2;
 pub mod stream;

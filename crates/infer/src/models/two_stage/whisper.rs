@@ -32,13 +32,8 @@
 //! [`WhisperConfig::samples_needed`] gives `320·(j + n_layers·lookahead_frames) + 520` samples,
 //! `32.5 + 20·n_layers·lookahead_frames` ms past the frame.
 
-use std::f64::consts::PI;
-use std::sync::Arc;
-
 use facetalk_core::ops::InvariantLinear;
 use facetalk_core::{Tensor, WeightsPrefix};
-use realfft::num_complex::Complex;
-use realfft::{RealFftPlanner, RealToComplex};
 use serde::Deserialize;
 
 use super::config::Normalization;
@@ -47,6 +42,7 @@ use super::layers::{
     Band, EncoderLayer, EncoderLayerState, FeedForward, LN_EPS, MultiHeadAttention, load_linear,
     norm_rows,
 };
+use super::mel_spectrum::{MelSpectrum, SpectrumScratch};
 use super::stream::NotStreamable;
 use crate::models::ModelError;
 use crate::models::layers::LayerNorm;
@@ -166,12 +162,7 @@ impl WhisperConfig {
 /// The log-mel of the Whisper front end: window, filters and DFT plan built once.
 pub struct WhisperLogMel {
     n_mels: usize,
-    window: Vec<f64>,
-    /// `[n_mels][N_BINS]`.
-    filters: Vec<Vec<f64>>,
-    /// Each filter's non-zero bins, `first .. end`.
-    bands: Vec<(usize, usize)>,
-    fft: Arc<dyn RealToComplex<f64>>,
+    spectrum: MelSpectrum,
 }
 
 impl std::fmt::Debug for WhisperLogMel {
@@ -180,13 +171,6 @@ impl std::fmt::Debug for WhisperLogMel {
             .field("n_mels", &self.n_mels)
             .finish_non_exhaustive()
     }
-}
-
-/// Buffers of one frame's DFT.
-struct FrameScratch {
-    input: Vec<f64>,
-    spectrum: Vec<Complex<f64>>,
-    fft: Vec<Complex<f64>>,
 }
 
 impl WhisperLogMel {
@@ -203,22 +187,9 @@ impl WhisperLogMel {
             .chunks_exact(N_BINS)
             .map(|row| row.iter().map(|&v| f64::from(v)).collect())
             .collect();
-        let bands = filters
-            .iter()
-            .map(|f| {
-                let first = f.iter().position(|&w| w != 0.0).unwrap_or(0);
-                let end = f.iter().rposition(|&w| w != 0.0).map_or(first, |l| l + 1);
-                (first, end)
-            })
-            .collect();
         Ok(Self {
             n_mels: shape[0],
-            window: (0..N_FFT)
-                .map(|i| 0.5 - 0.5 * (2.0 * PI * i as f64 / N_FFT as f64).cos())
-                .collect(),
-            filters,
-            bands,
-            fft: RealFftPlanner::<f64>::new().plan_fft_forward(N_FFT),
+            spectrum: MelSpectrum::new(N_FFT, filters),
         })
     }
 
@@ -232,12 +203,8 @@ impl WhisperLogMel {
         samples / HOP
     }
 
-    fn scratch(&self) -> FrameScratch {
-        FrameScratch {
-            input: self.fft.make_input_vec(),
-            spectrum: self.fft.make_output_vec(),
-            fft: self.fft.make_scratch_vec(),
-        }
+    fn scratch(&self) -> SpectrumScratch {
+        self.spectrum.scratch()
     }
 
     /// `log10(max(E, 1e-10))` of frame `k` into `out` (`n_mels` values): `sample(i)` gives the
@@ -246,23 +213,15 @@ impl WhisperLogMel {
         &self,
         k: usize,
         sample: impl Fn(i64) -> f32,
-        scratch: &mut FrameScratch,
+        scratch: &mut SpectrumScratch,
         out: &mut [f32],
     ) {
         let start = (k * HOP) as i64 - PAD as i64;
-        for (n, (x, &w)) in scratch.input.iter_mut().zip(&self.window).enumerate() {
-            *x = f64::from(sample(start + n as i64)) * w;
-        }
-        self.fft
-            .process_with_scratch(&mut scratch.input, &mut scratch.spectrum, &mut scratch.fft)
-            .expect("the buffers come from the plan");
-        for ((o, filter), &(first, end)) in out.iter_mut().zip(&self.filters).zip(&self.bands) {
-            let energy: f64 = filter[first..end]
-                .iter()
-                .zip(&scratch.spectrum[first..end])
-                .map(|(w, c)| w * (c.re * c.re + c.im * c.im))
-                .sum();
-            *o = energy.max(LOG_FLOOR).log10() as f32;
+        let energies = self
+            .spectrum
+            .energies(|n| sample(start + n as i64), scratch);
+        for (o, &e) in out.iter_mut().zip(energies) {
+            *o = e.max(LOG_FLOOR).log10() as f32;
         }
     }
 
@@ -365,7 +324,7 @@ pub struct WhisperMelStream<'a> {
     received: usize,
     next_frame: usize,
     peak: Peak,
-    scratch: FrameScratch,
+    scratch: SpectrumScratch,
 }
 
 impl std::fmt::Debug for WhisperMelStream<'_> {
