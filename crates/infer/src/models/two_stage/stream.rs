@@ -467,46 +467,46 @@ mod tests {
         TwoStageModel::load(dir).unwrap()
     }
 
+    /// `seconds` of audio pushed a second at a time through fixture `name`: each second gives at
+    /// least 26 frames; then `check(second, held)` sees the caches' sizes.
+    fn push_seconds(name: &str, seconds: usize, check: impl Fn(usize, &[usize])) {
+        let model = fixture(name);
+        let mut pipeline =
+            super::Pipeline::offline(&model.config, &model.encoder, &model.stage2, &[], 0);
+        let second: Vec<f32> = (0..16000).map(|i| (i as f32 * 0.05).sin() * 0.3).collect();
+        for s in 0..seconds {
+            let frames = pipeline.push(&second, None).unwrap().motion.len();
+            assert!(frames >= 26, "second {s}: {frames} frames");
+            check(s, &pipeline.held());
+        }
+    }
+
     /// A minute of audio, pushed a second at a time: every cache stays within twice its window
     /// (plus the look-ahead), whatever the length.
     #[test]
     fn caches_are_bounded_by_the_windows() {
-        let model = fixture("tiny_causal_no_codebook");
         // Windows: encoder left context 10 (+ look-ahead 2), decoder self-attention 20,
         // alignment 1 + 1.
         let bound = 2 * (20 + 3);
-        let mut pipeline =
-            super::Pipeline::offline(&model.config, &model.encoder, &model.stage2, &[], 0);
-        let second: Vec<f32> = (0..16000).map(|i| (i as f32 * 0.05).sin() * 0.3).collect();
-        for s in 0..60 {
-            let frames = pipeline.push(&second, None).unwrap().motion.len();
-            assert!(frames >= 26, "second {s}: {frames} frames");
-            let held = pipeline.held();
+        push_seconds("tiny_causal_no_codebook", 60, |s, held| {
             assert!(held.iter().all(|&h| h <= bound), "second {s}: {held:?}");
-        }
+        });
     }
 
     /// The same with a Whisper front end (band of 6 past and 1 future frames, 2 blocks):
     /// the Whisper blocks' caches stay within twice their band too.
     #[test]
     fn whisper_caches_are_bounded_by_the_windows() {
-        let model = fixture("tiny_whisper_two_stage");
         // Windows: Whisper band 6 + 1, speech encoder left context 10 (+ look-ahead 1),
         // decoder self-attention 20, prior decoder 8.
         let bound = 2 * (20 + 2);
-        let mut pipeline =
-            super::Pipeline::offline(&model.config, &model.encoder, &model.stage2, &[], 0);
-        let second: Vec<f32> = (0..16000).map(|i| (i as f32 * 0.05).sin() * 0.3).collect();
-        for s in 0..30 {
-            let frames = pipeline.push(&second, None).unwrap().motion.len();
-            assert!(frames >= 26, "second {s}: {frames} frames");
-            let held = pipeline.held();
+        push_seconds("tiny_whisper_two_stage", 30, |s, held| {
             assert!(
                 held[..2].iter().all(|&h| h <= 2 * 8),
                 "second {s}: {held:?}"
             );
             assert!(held.iter().all(|&h| h <= bound), "second {s}: {held:?}");
-        }
+        });
     }
 
     /// An unbounded window (`self_attn_window: null`, as in `tiny_two_stage`) keeps every frame.
