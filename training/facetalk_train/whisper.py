@@ -54,7 +54,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from .models.layers import NEG_INF
+from .models.layers import band_bias
 
 SAMPLE_RATE = 16000
 N_FFT = 400
@@ -282,20 +282,6 @@ class WhisperBlock(nn.Module):
         return x + self.mlp(self.mlp_ln(x))
 
 
-def band_mask(t: int, left: int | None, right: int | None) -> torch.Tensor | None:
-    """``[t, t]`` additive mask: key ``j`` open for query ``i`` when ``i − left ≤ j ≤ i + right``."""
-    if left is None and right is None:
-        return None
-    i = torch.arange(t)[:, None]
-    j = torch.arange(t)[None, :]
-    open_ = torch.ones(t, t, dtype=torch.bool)
-    if left is not None:
-        open_ &= j >= i - left
-    if right is not None:
-        open_ &= j <= i + right
-    return torch.where(open_, 0.0, NEG_INF)
-
-
 class WhisperEncoder(nn.Module):
     """Whisper's audio encoder on a bounded band (module documentation)."""
 
@@ -329,7 +315,9 @@ class WhisperEncoder(nn.Module):
         t = x.shape[1]
         pos = (torch.arange(t) + phase) % self.cfg.n_ctx
         x = x + self.positional_embedding[pos]
-        mask = band_mask(t, self.cfg.left_context, self.cfg.lookahead_frames)
+        left, right = self.cfg.left_context, self.cfg.lookahead_frames
+        # [t, t]: the broadcast [1, t, t] takes another attention kernel, with other rounding
+        mask = None if left is None and right is None else band_bias(t, t, None, right, left)[0]
         for block in self.blocks:
             x = block(x, mask)
         return self.ln_post(x)
