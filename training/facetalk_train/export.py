@@ -73,22 +73,21 @@ def lookahead_info(architecture: dict, frontend: dict | None = None) -> dict:
         right = architecture["right_frames"]
         return {"encoder_frames": 0, "gather_right_frames": right, "decoder_frames": 0,
                 "total_ms": 10.0 * right + 25.0}
-    if frontend.get("type") == "whisper" and enc.get("type", "log_mel") == "log_mel":
-        # the encoder frame a motion frame's gather reads last, with the Whisper frame's own look-ahead
-        wcfg = WhisperConfig(**frontend.get("whisper", {}))
-        frames, right = enc.get("lookahead_frames", 1), enc.get("right_frames", 2)
-        decoder = architecture.get("align_right", 0)
-        own = wcfg.lookahead_ms()
-        total = None if frames is None or own is None else (
-            own + 1000.0 * right / WHISPER_RATE + 1000.0 * (frames + decoder) / architecture["fps"])
-        return {"encoder_frames": frames, "gather_right_frames": right, "decoder_frames": decoder,
-                "frontend_ms": own, "total_ms": total}
     if enc.get("type", "log_mel") == "log_mel" and system != "vqvae":
         frames, right = enc.get("lookahead_frames", 1), enc.get("right_frames", 2)
         # frame i cross-attends audio frames up to i + align_right, each with the encoder's look-ahead
         decoder = architecture.get("align_right", 0)
-        total = None if frames is None else 10.0 * right + 25.0 + 1000.0 * (frames + decoder) / architecture["fps"]
-        return {"encoder_frames": frames, "gather_right_frames": right, "decoder_frames": decoder, "total_ms": total}
+        info = {"encoder_frames": frames, "gather_right_frames": right, "decoder_frames": decoder}
+        # the newest feature frame the gather reads: its mel window, or its 20 ms Whisper frames
+        # with the Whisper frame's own look-ahead
+        if frontend.get("type") == "whisper":
+            own = info["frontend_ms"] = WhisperConfig(**frontend.get("whisper", {})).lookahead_ms()
+            gather = None if own is None else own + 1000.0 * right / WHISPER_RATE
+        else:
+            gather = 10.0 * right + 25.0
+        info["total_ms"] = None if frames is None or gather is None else (
+            gather + 1000.0 * (frames + decoder) / architecture["fps"])
+        return info
     return {"encoder_frames": None, "gather_right_frames": None, "decoder_frames": None, "total_ms": None}
 
 
