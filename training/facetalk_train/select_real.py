@@ -53,9 +53,8 @@ def select(run: Path, data: Path, rig: Rig, regions: dict) -> tuple[str, Path, d
         for label, path in checkpoints(run):
             exported = export_checkpoint(path, Path(tmp) / label)
             r = validate({label: exported}, data, rig, regions, split="selection")
-            scores[label] = {"checkpoint": str(path), "step": torch.load(path, map_location="cpu",
-                                                                        weights_only=False).get("step"),
-                             **r["systems"][label]["overall"]}
+            step = json.loads((exported / "model.json").read_text())["training"]["steps"]
+            scores[label] = {"checkpoint": str(path), "step": step, **r["systems"][label]["overall"]}
             print(f"{label:12s} step {scores[label]['step']}: " + "  ".join(
                 f"{c} {100 * (scores[label][c] or 0):.1f}%" for c in CLASSES))
     best = max(scores, key=lambda k: (worst_class(scores[k]), scores[k]["step"] or 0))
