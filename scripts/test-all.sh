@@ -20,13 +20,29 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 echo "== cargo clippy -p facetalk-viewer --no-default-features"
 cargo clippy -p facetalk-viewer --no-default-features --all-targets --locked -- -D warnings
 
+# The library a game embeds: without default features it builds on samples alone, and no CLI,
+# window or GPU crate reaches it.
+echo "== cargo clippy -p facetalk --no-default-features (the lean library)"
+cargo clippy -p facetalk --no-default-features --lib --locked -- -D warnings
+heavy=$(cargo tree -p facetalk -e normal --no-default-features --locked --prefix none \
+  | grep -E '^(clap|indicatif|anyhow|egui|eframe|wgpu|rodio|symphonia) ' || true)
+if [ -n "$heavy" ]; then
+  echo "the library depends on crates it must not: $heavy" >&2
+  exit 1
+fi
+
 echo "== cargo doc"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
 
 echo "== cargo test"
 cargo test --workspace --locked
 
+# Every crate packages, and the assets crate carries the default head and model
+# (`scripts/package-check.sh` without --no-verify also installs the CLI from the packages).
+echo "== cargo package"
+scripts/package-check.sh --no-verify
+
 # The corpus generator's tests drive the CLI that `cargo test` just built for its own CLI tests
-# (a separate `cargo build -p facetalk-infer` resolves other features and rebuilds, ~2 min).
+# (a separate `cargo build -p facetalk-cli` resolves other features and rebuilds, ~2 min).
 echo "== pytest training/ (corpus generator, which drives target/debug/facetalk; converter; training)"
 FACETALK_BIN="${CARGO_TARGET_DIR:-$PWD/target}/debug/facetalk" "${PYTHON:-python3}" -m pytest -q training/

@@ -1,4 +1,4 @@
-"""The official side of the peer benchmark (``cargo bench -p facetalk-infer --bench peers``).
+"""The official side of the peer benchmark (``cargo bench -p facetalk --bench peers``).
 
 The official FaceFormer and CodeTalker code is not part of this repository: it is imported from
 checkouts of ``EvelynFan/FaceFormer`` and ``Doubiiu/CodeTalker`` under ``--official DIR``

@@ -22,7 +22,7 @@ export_model() { "$PY" -m facetalk_train.export "$OUT/$1/best.pt" "$OUT/export/$
 # build_corpus_if_missing: the issue-3 corpus at $CORPUS, built from seed 1 when it has no manifest.
 build_corpus_if_missing() {
   [ -f "$CORPUS/manifest.jsonl" ] && return 0
-  [ -x target/release/facetalk ] || cargo build --release -p facetalk-infer
+  [ -x target/release/facetalk ] || cargo build --release -p facetalk-cli
   time "$PY" -m training.corpus.build --hours 3.1 --seed 1 --jobs 2 --vertices float16 --out "$CORPUS" \
     --facetalk-bin target/release/facetalk
 }

@@ -20,7 +20,7 @@ import numpy as np
 from .arpabet import Segment, write_tsv
 
 REPO = Path(__file__).resolve().parents[2]
-BUILD_HINT = ("build it with `cargo build --release -p facetalk-infer` (gives target/release/facetalk) "
+BUILD_HINT = ("build it with `cargo build --release -p facetalk-cli` (gives target/release/facetalk) "
               "or pass --facetalk-bin / set FACETALK_BIN")
 
 

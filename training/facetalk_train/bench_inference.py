@@ -1,5 +1,5 @@
 """Times ``inference.animate`` (``model.generate``, PyTorch eager) on an exported model: the reference
-the Rust benchmark (``cargo bench -p facetalk-infer --bench two_stage``) runs as a subprocess.
+the Rust benchmark (``cargo bench -p facetalk --bench two_stage``) runs as a subprocess.
 
 Usage: ``python -m facetalk_train.bench_inference MODEL_DIR AUDIO.f32 --threads N [--repeat R]
 [--motion-out OUT.f32]``, where ``AUDIO.f32`` holds raw little-endian float32 samples at 16 kHz.

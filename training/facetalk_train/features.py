@@ -1,6 +1,6 @@
 """The log-mel front end of the default speech encoder.
 
-This is re-implemented in Rust (``facetalk-infer``), so every step is specified here exactly and
+This is re-implemented in Rust (the ``facetalk`` crate), so every step is specified here exactly and
 computed in float64 (the result is cast to float32 once, at the end); the Rust port does the same
 arithmetic in f64 and agrees to float32 rounding.
 

@@ -98,7 +98,7 @@ def test_tiny_generation_with_animator(tmp, monkeypatch):
 
 def test_missing_animator_is_a_clear_error(tmp):
     from training.corpus.animate import AnimatorMissing, find_binary
-    with pytest.raises(AnimatorMissing, match="cargo build --release -p facetalk-infer"):
+    with pytest.raises(AnimatorMissing, match="cargo build --release -p facetalk-cli"):
         find_binary(tmp / "no-such-facetalk")
     assert build.main(["--out", str(tmp / "x"), "--minutes", "0.1", "--facetalk-bin",
                        str(tmp / "no-such-facetalk")]) == 2

@@ -21,7 +21,8 @@ use crate::output::write_atomic;
 
 /// A GLB file could not be built or written.
 #[derive(Debug, Error)]
-pub enum ExportError {
+#[non_exhaustive]
+pub enum GltfError {
     /// Writing the file failed (nothing is left at the destination).
     #[error("{}: cannot write: {cause}", path.display())]
     Io {
@@ -42,13 +43,13 @@ const SPARSE_EPSILON: f32 = 1e-7;
 ///
 /// Motion channels are matched to the rig's targets by name, ignoring case; targets with no channel
 /// stay at 0 and channels with no target are ignored (see [`Motion::remap`] to list them).
-pub fn animation_glb(rig: &MorphRig, motion: Option<&Motion>) -> Result<Vec<u8>, ExportError> {
+pub fn animation_glb(rig: &MorphRig, motion: Option<&Motion>) -> Result<Vec<u8>, GltfError> {
     let mut doc = Document::default();
     let node = doc.add_rig(rig)?;
     if let Some(motion) = motion {
         motion
             .validate()
-            .map_err(|e| ExportError::Invalid(e.to_string()))?;
+            .map_err(|e| GltfError::Invalid(e.to_string()))?;
         doc.add_animation(node, rig, motion)?;
     }
     doc.into_glb()
@@ -59,9 +60,9 @@ pub fn write_animation_glb(
     path: &Path,
     rig: &MorphRig,
     motion: Option<&Motion>,
-) -> Result<(), ExportError> {
+) -> Result<(), GltfError> {
     let bytes = animation_glb(rig, motion)?;
-    write_atomic(path, &bytes).map_err(|source| ExportError::Io {
+    write_atomic(path, &bytes).map_err(|source| GltfError::Io {
         path: path.to_path_buf(),
         cause: source,
     })
@@ -207,12 +208,12 @@ impl Document {
     }
 
     /// Adds the rig as a mesh on a new node of the scene; returns the node.
-    fn add_rig(&mut self, rig: &MorphRig) -> Result<json::Index<json::Node>, ExportError> {
+    fn add_rig(&mut self, rig: &MorphRig) -> Result<json::Index<json::Node>, GltfError> {
         let mesh = &rig.mesh;
         mesh.validate()
-            .map_err(|e| ExportError::Invalid(e.to_string()))?;
+            .map_err(|e| GltfError::Invalid(e.to_string()))?;
         if u32::try_from(mesh.vertex_count()).is_err() {
-            return Err(ExportError::Invalid("too many vertices for glTF".into()));
+            return Err(GltfError::Invalid("too many vertices for glTF".into()));
         }
         let materials: Vec<json::Index<json::Material>> = mesh
             .materials
@@ -367,14 +368,14 @@ impl Document {
         node: json::Index<json::Node>,
         rig: &MorphRig,
         motion: &Motion,
-    ) -> Result<(), ExportError> {
+    ) -> Result<(), GltfError> {
         if rig.targets.is_empty() {
-            return Err(ExportError::Invalid(
+            return Err(GltfError::Invalid(
                 "the head has no morph targets to animate".into(),
             ));
         }
         if motion.frames.is_empty() {
-            return Err(ExportError::Invalid("the motion has no frames".into()));
+            return Err(GltfError::Invalid("the motion has no frames".into()));
         }
         let (frames, _) = motion.remap(&rig.target_names());
         let times: Vec<f32> = (0..frames.len()).map(|t| t as f32 / motion.fps).collect();
@@ -425,7 +426,7 @@ impl Document {
         Ok(())
     }
 
-    fn into_glb(mut self) -> Result<Vec<u8>, ExportError> {
+    fn into_glb(mut self) -> Result<Vec<u8>, GltfError> {
         while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
@@ -441,18 +442,18 @@ impl Document {
             extras: None,
         }];
         let json_text = json::serialize::to_vec(&self.root)
-            .map_err(|e| ExportError::Invalid(format!("JSON serialisation failed: {e}")))?;
+            .map_err(|e| GltfError::Invalid(format!("JSON serialisation failed: {e}")))?;
         pack_glb(json_text, self.bin)
     }
 }
 
 /// A binary glTF file from its JSON chunk and binary chunk (both padded by the packer), refusing
 /// files of 4 GiB or more, whose length the GLB header cannot hold.
-pub fn pack_glb(json_chunk: Vec<u8>, bin_chunk: Vec<u8>) -> Result<Vec<u8>, ExportError> {
+pub fn pack_glb(json_chunk: Vec<u8>, bin_chunk: Vec<u8>) -> Result<Vec<u8>, GltfError> {
     let total =
         12 + 8 + json_chunk.len().next_multiple_of(4) + 8 + bin_chunk.len().next_multiple_of(4);
     let length = u32::try_from(total)
-        .map_err(|_| ExportError::Invalid("the file would exceed 4 GiB".into()))?;
+        .map_err(|_| GltfError::Invalid("the file would exceed 4 GiB".into()))?;
     gltf::binary::Glb {
         header: gltf::binary::Header {
             magic: *b"glTF",
@@ -463,7 +464,7 @@ pub fn pack_glb(json_chunk: Vec<u8>, bin_chunk: Vec<u8>) -> Result<Vec<u8>, Expo
         bin: Some(Cow::Owned(bin_chunk)),
     }
     .to_vec()
-    .map_err(|e| ExportError::Invalid(format!("GLB packing failed: {e}")))
+    .map_err(|e| GltfError::Invalid(format!("GLB packing failed: {e}")))
 }
 
 /// The sorted distinct vertices an index list uses.

@@ -22,6 +22,7 @@ pub mod motion;
 pub mod ops;
 pub mod output;
 pub mod quantizer;
+pub mod sampling;
 pub mod tensor;
 pub mod weights;
 
@@ -29,5 +30,6 @@ pub use mesh::{Material, Mesh, MeshError, Submesh};
 pub use morph::{MorphRig, MorphTarget};
 pub use motion::{Motion, MotionError};
 pub use quantizer::{Codebook, Quantized};
+pub use sampling::RigMotion;
 pub use tensor::{ShapeError, Tensor};
 pub use weights::{Weights, WeightsError, WeightsPrefix};

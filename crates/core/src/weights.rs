@@ -17,6 +17,7 @@ use crate::tensor::Tensor;
 
 /// A weights file could not be read, or lacks a tensor of the expected name and shape.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum WeightsError {
     /// The file could not be opened or mapped.
     #[error("{}: cannot read weights: {cause}", path.display())]
@@ -72,6 +73,8 @@ enum Storage {
     Mapped(Mmap),
     /// Bytes compiled into the program (`include_bytes!`).
     Static(&'static [u8]),
+    /// Bytes the caller read (from a package, a network, an archive).
+    Owned(Vec<u8>),
 }
 
 impl std::ops::Deref for Storage {
@@ -81,11 +84,12 @@ impl std::ops::Deref for Storage {
         match self {
             Storage::Mapped(m) => m,
             Storage::Static(b) => b,
+            Storage::Owned(b) => b,
         }
     }
 }
 
-/// A safetensors file: memory-mapped, or bytes compiled into the program.
+/// A safetensors file: memory-mapped, bytes compiled into the program, or bytes in memory.
 pub struct Weights {
     path: PathBuf,
     mmap: Storage,
@@ -126,6 +130,11 @@ impl Weights {
         name: impl Into<PathBuf>,
     ) -> Result<Self, WeightsError> {
         Self::parse(name.into(), Storage::Static(bytes))
+    }
+
+    /// Validates safetensors bytes held in memory; `name` stands for the file in errors.
+    pub fn from_bytes(bytes: Vec<u8>, name: impl Into<PathBuf>) -> Result<Self, WeightsError> {
+        Self::parse(name.into(), Storage::Owned(bytes))
     }
 
     fn parse(path: PathBuf, mmap: Storage) -> Result<Self, WeightsError> {

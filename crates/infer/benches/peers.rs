@@ -2,7 +2,7 @@
 //! official `predict` run in the same session on the same machine.
 //!
 //! ```sh
-//! cargo bench -p facetalk-infer --bench peers -- --official DIR [--official-python PY]
+//! cargo bench -p facetalk --bench peers -- --official DIR [--official-python PY]
 //!     [--seconds 5,20] [--threads 1,2] [--models faceformer,codetalker] [--modes exact,fast]
 //!     [--work DIR]
 //! ```
@@ -32,8 +32,8 @@ mod common;
 use common::{
     arg, list, load_average, machine, process_cpu_seconds, repo_root, run_json, status_kib,
 };
-use facetalk_infer::audio::load_audio_16k;
-use facetalk_infer::models::{CodeTalkerMode, PeerModel, StyleSelection};
+use facetalk::audio::load_audio_16k;
+use facetalk::models::{CodeTalkerMode, PeerModel, StyleSelection};
 use serde_json::{Value, json};
 
 const SAMPLE_RATE: usize = 16000;

@@ -2,7 +2,7 @@
 //! same run.
 //!
 //! ```sh
-//! cargo bench -p facetalk-infer --bench two_stage -- [--model DIR | --random-model] [--seconds 5,30,600]
+//! cargo bench -p facetalk --bench two_stage -- [--model DIR | --random-model] [--seconds 5,30,600]
 //!     [--threads 1,2] [--stream-seconds 30] [--chunk-ms 10] [--pytorch-max-seconds 30]
 //!     [--no-pytorch] [--python PATH]
 //! ```
@@ -36,10 +36,10 @@ mod common;
 use common::{
     arg, list, load_average, machine, process_cpu_seconds, repo_root, run_json, status_kib,
 };
+use facetalk::audio::load_audio_16k;
+use facetalk::models::two_stage::{Animation, TwoStageModel};
 use facetalk_core::Tensor;
 use facetalk_core::ops::InvariantLinear;
-use facetalk_infer::audio::load_audio_16k;
-use facetalk_infer::models::two_stage::{Animation, TwoStageModel};
 use serde_json::{Value, json};
 
 const SAMPLE_RATE: usize = 16000;

@@ -1,7 +1,7 @@
 //! Measures CodeTalker's fast mode against the exact one on a converted model:
 //!
 //! ```text
-//! cargo run --release -p facetalk-infer --example codetalker_fast_error -- \
+//! cargo run --release -p facetalk --example codetalker_fast_error -- \
 //!     MODEL_DIR SPEECH.wav SECONDS WINDOW[,WINDOW…]
 //! ```
 //!
@@ -14,11 +14,11 @@
 use std::process::ExitCode;
 use std::time::Instant;
 
+use facetalk::audio::load_audio_16k;
+use facetalk::models::audio::normalize;
+use facetalk::models::codetalker::CodeTalkerTrace;
+use facetalk::models::{CodeTalkerMode, PeerModel, PeerNet, StyleSelection};
 use facetalk_core::Tensor;
-use facetalk_infer::audio::load_audio_16k;
-use facetalk_infer::models::audio::normalize;
-use facetalk_infer::models::codetalker::CodeTalkerTrace;
-use facetalk_infer::models::{CodeTalkerMode, PeerModel, PeerNet, StyleSelection};
 
 fn mean_abs(values: impl Iterator<Item = f32>) -> f64 {
     let (sum, count) = values.fold((0.0f64, 0usize), |(s, n), v| {

@@ -1,8 +1,8 @@
 //! The assets every facetalk install carries: the default CC0 head (built from MakeHuman's hm08 base
 //! mesh and the "Face Units" ARKit targets by `training/assets/make_default_head.py`), its vertex
 //! regions, and the default speech model (trained by `training/reproduce.sh`, model card in
-//! `assets/model/MODEL_CARD.md`). They are compiled into the binary, so `cargo install` needs no
-//! data files.
+//! `assets/model/MODEL_CARD.md`). Their bytes come from the `facetalk-assets` crate, compiled into
+//! the program, so `cargo install` needs no data files.
 
 use std::path::Path;
 
@@ -14,17 +14,9 @@ use crate::models::ModelError;
 use crate::models::two_stage::TwoStageModel;
 use crate::models::two_stage::config::ModelConfig;
 
-/// The default head as GLB bytes (`assets/face/default_head.glb`).
-pub const DEFAULT_HEAD_GLB: &[u8] = include_bytes!("../../../assets/face/default_head.glb");
-
-/// The default head's vertex regions as JSON (`assets/face/regions.json`).
-pub const DEFAULT_HEAD_REGIONS_JSON: &str = include_str!("../../../assets/face/regions.json");
-
-/// The default speech model's configuration (`assets/model/model.json`).
-pub const DEFAULT_MODEL_JSON: &str = include_str!("../../../assets/model/model.json");
-
-/// The default speech model's weights (`assets/model/model.safetensors`).
-pub const DEFAULT_MODEL_WEIGHTS: &[u8] = include_bytes!("../../../assets/model/model.safetensors");
+pub use facetalk_assets::{
+    DEFAULT_HEAD_GLB, DEFAULT_HEAD_REGIONS_JSON, DEFAULT_MODEL_JSON, DEFAULT_MODEL_WEIGHTS,
+};
 
 /// The default speech model: speech → ARKit-52 weights at 30 fps, for [`default_head`] or any
 /// ARKit-rigged avatar.

@@ -12,6 +12,7 @@ pub const MAX_INTENSITY: f32 = 3.0;
 
 /// An intensity outside (0, [`MAX_INTENSITY`]], or text that is not a number.
 #[derive(Clone, Debug, PartialEq, Error)]
+#[non_exhaustive]
 pub enum IntensityError {
     /// Not in (0, [`MAX_INTENSITY`]] (or not finite).
     #[error("intensity must be greater than 0 and at most {MAX_INTENSITY}, got {0}")]

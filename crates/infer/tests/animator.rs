@@ -1,11 +1,11 @@
 //! Behaviour of the phone-driven animator on realistic phone sequences.
 
-use facetalk_core::Motion;
-use facetalk_core::arkit::index_of;
-use facetalk_infer::animator::{
+use facetalk::animator::{
     AnimatorError, Phone, PhoneSegment, Prosody, STYLE_PRESETS, SegmentProblem, Style,
     animate_phones, parse_phone_tsv,
 };
+use facetalk_core::Motion;
+use facetalk_core::arkit::index_of;
 
 /// Leading and trailing silence of the test utterances, in seconds.
 const EDGE_SILENCE: f64 = 0.3;

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use facetalk_infer::audio::{AudioError, MODEL_SAMPLE_RATE, load_audio_16k};
+use facetalk::audio::{AudioError, MODEL_SAMPLE_RATE, load_audio_16k};
 
 fn fixture(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

@@ -1,9 +1,9 @@
 //! The shipped default head: 52 ARKit targets, lips that meet at rest and part with the jaw, an
 //! unmoving skull, and an animation export that the Khronos glTF validator accepts.
 
+use facetalk::assets::{HeadRegions, default_head, default_head_regions};
 use facetalk_core::MorphRig;
 use facetalk_core::arkit::{ARKIT_NAMES, index_of};
-use facetalk_infer::assets::{HeadRegions, default_head, default_head_regions};
 
 fn head() -> (MorphRig, HeadRegions) {
     (default_head().unwrap(), default_head_regions().unwrap())

@@ -1,17 +1,17 @@
-//! The shipped default model (`assets/model`, compiled in by `facetalk_infer::assets`): it loads
+//! The shipped default model (`assets/model`, compiled in by `facetalk::assets`): it loads
 //! from the binary, says what it is, matches PyTorch on the shipped sample
 //! (`tests/fixtures/model/default_model`, written by `make_parity_fixtures.py`), and moves the
 //! default head's lips the way speech does on that sample and on a real recording.
 
 use std::path::Path;
 
+use facetalk::assets::{default_head, default_head_regions, default_model};
+use facetalk::audio::load_audio_16k;
+use facetalk::models::two_stage::Animation;
+use facetalk::models::two_stage::config::{FrontEnd, MotionSpace, MouthClose, Normalization};
+use facetalk::parse_phone_tsv;
 use facetalk_core::arkit::ARKIT_NAMES;
 use facetalk_core::{Motion, Tensor, Weights};
-use facetalk_infer::assets::{default_head, default_head_regions, default_model};
-use facetalk_infer::audio::load_audio_16k;
-use facetalk_infer::models::two_stage::Animation;
-use facetalk_infer::models::two_stage::config::{FrontEnd, MotionSpace, MouthClose, Normalization};
-use facetalk_infer::parse_phone_tsv;
 use serde_json::Value;
 
 fn root() -> &'static Path {

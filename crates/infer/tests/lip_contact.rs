@@ -1,10 +1,10 @@
 //! The phone-driven animator on the real default head: at every bilabial the lips touch in the
 //! mesh, open vowels part them, and the lips never pass through each other.
 
+use facetalk::animator::STYLE_PRESETS;
+use facetalk::assets::{HeadRegions, default_head, default_head_regions};
+use facetalk::{Phone, PhoneSegment, Style, animate_phones, parse_phone_tsv};
 use facetalk_core::{MorphRig, Motion};
-use facetalk_infer::animator::STYLE_PRESETS;
-use facetalk_infer::assets::{HeadRegions, default_head, default_head_regions};
-use facetalk_infer::{Phone, PhoneSegment, Style, animate_phones, parse_phone_tsv};
 
 const SAMPLE: &str = include_str!("../../../assets/samples/hello.tsv");
 

@@ -8,10 +8,10 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use facetalk::audio::load_audio_16k;
+use facetalk::models::audio::normalize;
+use facetalk::models::{CodeTalkerMode, PeerModel, PeerNet, StyleSelection};
 use facetalk_core::Tensor;
-use facetalk_infer::audio::load_audio_16k;
-use facetalk_infer::models::audio::normalize;
-use facetalk_infer::models::{CodeTalkerMode, PeerModel, PeerNet, StyleSelection};
 
 const HIDDEN_TOL: f32 = 1e-4;
 const VERTEX_TOL: f32 = 1e-5;
@@ -146,7 +146,7 @@ fn audio_checks(
     report: &mut Vec<String>,
     tag: &str,
     clip_dir: &Path,
-    audio: &facetalk_infer::models::wav2vec2::AudioEncoding,
+    audio: &facetalk::models::wav2vec2::AudioEncoding,
     memory: &Tensor,
 ) {
     for (name, got) in [
@@ -339,7 +339,7 @@ fn codetalker_parity(name: &str) {
 fn stage1_roundtrip(
     report: &mut Vec<String>,
     name: &str,
-    vq: &facetalk_infer::models::codetalker::stage1::VqAutoEncoder,
+    vq: &facetalk::models::codetalker::stage1::VqAutoEncoder,
     template: &[f32],
 ) {
     let dir = shared_fixtures().join(name).join("stage1_roundtrip");
@@ -406,7 +406,7 @@ fn long_input() -> Vec<f32> {
     normalize(&samples)
 }
 
-fn assert_motion(motion: &facetalk_infer::models::VertexMotion, frames: usize, what: &str) {
+fn assert_motion(motion: &facetalk::models::VertexMotion, frames: usize, what: &str) {
     assert_eq!(motion.frame_count(), frames, "{what}");
     assert!(
         motion.positions.iter().flatten().all(|v| v.is_finite()),

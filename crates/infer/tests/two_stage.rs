@@ -1,12 +1,12 @@
-//! Parity of the two-stage runtime (`facetalk_infer::models::two_stage`) with the PyTorch code of
+//! Parity of the two-stage runtime (`facetalk::models::two_stage`) with the PyTorch code of
 //! `training/facetalk_train`, on every case of `tests/fixtures/model/` (written by
 //! `make_parity_fixtures.py`): each intermediate within the case's tolerances, identical code
 //! indices, final motion within 1e-4; plus determinism across thread counts and long inputs.
 
+use facetalk::models::two_stage::config::FrontEnd;
+use facetalk::models::two_stage::features::LogMel;
+use facetalk::models::two_stage::{Animation, Trace, TwoStageModel};
 use facetalk_core::{Tensor, Weights};
-use facetalk_infer::models::two_stage::config::FrontEnd;
-use facetalk_infer::models::two_stage::features::LogMel;
-use facetalk_infer::models::two_stage::{Animation, Trace, TwoStageModel};
 use serde_json::Value;
 
 const CASES: [&str; 4] = [
@@ -272,7 +272,7 @@ fn unnormalised_front_end_is_the_log_mel() {
         panic!("tiny_two_stage has a log-mel front end");
     };
     let mut plain = (**fe).clone();
-    plain.normalization = facetalk_infer::models::two_stage::config::Normalization::None;
+    plain.normalization = facetalk::models::two_stage::config::Normalization::None;
     let audio = tensor(&case, "audio").into_vec();
     let out = LogMel::new(&plain).features(&audio);
     check("tiny_two_stage", &case, "logmel", &out, 0.0);

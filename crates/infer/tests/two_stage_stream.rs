@@ -7,9 +7,9 @@
 mod common;
 
 use common::{case_audio, case_config, load_edited};
-use facetalk_infer::models::ModelError;
-use facetalk_infer::models::two_stage::config::FrontEnd;
-use facetalk_infer::models::two_stage::{Animation, NotStreamable, TwoStageModel};
+use facetalk::models::ModelError;
+use facetalk::models::two_stage::config::FrontEnd;
+use facetalk::models::two_stage::{Animation, NotStreamable, TwoStageModel};
 
 /// `tiny_causal_no_codebook` (causal normalisation, look-ahead 2, alignment window ±1, windows
 /// shorter than the input), `tiny_two_stage` switched to causal and to no normalisation (its
@@ -125,8 +125,7 @@ fn frames_come_out_as_soon_as_their_lookahead_has_arrived() {
     for (name, model, _dir) in streamable_models() {
         let cfg = model.config();
         let arch = &cfg.architecture;
-        let facetalk_infer::models::two_stage::config::EncoderConfig::LogMel(enc) = &arch.encoder
-        else {
+        let facetalk::models::two_stage::config::EncoderConfig::LogMel(enc) = &arch.encoder else {
             panic!("{name} has a log-mel encoder");
         };
         // The newest audio frame `i` depends on, and the newest feature frame that one reads:

@@ -1,4 +1,4 @@
-//! The Whisper front end (`facetalk_infer::models::two_stage::whisper`):
+//! The Whisper front end (`facetalk::models::two_stage::whisper`):
 //!
 //! - against the reference implementation (`openai-whisper`, `tests/fixtures/whisper/`, written
 //!   by `python -m facetalk_train.make_whisper_fixtures`): the log-mel of a real recording padded
@@ -13,9 +13,9 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use common::case_dir;
+use facetalk::models::two_stage::config::{FrontEnd, Normalization};
+use facetalk::models::two_stage::whisper::{WhisperConfig, WhisperEncoder, WhisperStream};
 use facetalk_core::{Tensor, Weights};
-use facetalk_infer::models::two_stage::config::{FrontEnd, Normalization};
-use facetalk_infer::models::two_stage::whisper::{WhisperConfig, WhisperEncoder, WhisperStream};
 use serde_json::Value;
 
 /// The shipped model, whose weights hold a Whisper front end under [`MODEL_PREFIX`] once the

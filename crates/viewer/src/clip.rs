@@ -4,11 +4,11 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use facetalk::audio::Audio;
 use facetalk_core::{MorphRig, Motion};
-use facetalk_infer::audio::Audio;
 
 use crate::open::file_name;
-use crate::sampling::RigMotion;
+use facetalk_core::RigMotion;
 
 /// What produced a clip's motion.
 #[derive(Clone, Debug, PartialEq)]

@@ -1,7 +1,7 @@
 //! # facetalk-viewer
 //!
 //! The facetalk player and its headless renderer. Data flows one way: a file or a speech run
-//! becomes a [`clip::Clip`]; its motion is sampled at the playing time ([`sampling`]), posed on
+//! becomes a [`clip::Clip`]; its motion is sampled at the playing time (`facetalk_core::RigMotion`), posed on
 //! the CPU with recomputed normals ([`posing`]) and drawn by the wgpu face renderer
 //! ([`render`]), the same one for the window ([`app`]) and for PNG frames, contact sheets and
 //! video ([`headless`]).
@@ -27,7 +27,6 @@ pub mod open;
 pub mod posing;
 pub mod recent;
 pub mod render;
-pub mod sampling;
 pub mod speech;
 pub mod stage;
 pub mod transport;

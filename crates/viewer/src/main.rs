@@ -16,7 +16,7 @@ use facetalk_viewer::recent::RecentFiles;
 use facetalk_viewer::render::gpu::AdapterChoice;
 use facetalk_viewer::render::{Background, RenderSettings};
 use facetalk_viewer::speech::{
-    Driver, LoadedModel, ModelChoice, SpeechSettings, animate_speech, default_model,
+    LoadedModel, ModelChoice, Source, SpeechSettings, animate_speech, default_model,
 };
 use facetalk_viewer::stage::Stage;
 
@@ -293,7 +293,7 @@ fn load_clip(path: &Path, model: Option<&Arc<LoadedModel>>) -> Result<Clip> {
             audio,
             timings,
         } => {
-            let driver = Driver::choose(model, timings.as_deref(), &path)?;
+            let driver = Source::choose(model, timings.as_deref(), &path)?;
             let progress = Progress::default();
             let settings = SpeechSettings {
                 model_style: model.map_or(0, |m| m.default_style()),

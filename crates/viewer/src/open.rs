@@ -4,9 +4,9 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use facetalk::audio::{AudioError, load_audio_16k};
 use facetalk_core::import::{ImportError, parse_gltf_animation, parse_gltf_rig};
 use facetalk_core::{MorphRig, Motion, MotionError};
-use facetalk_infer::audio::{AudioError, load_audio_16k};
 use thiserror::Error;
 
 use crate::clip::{Clip, Provenance};
@@ -80,7 +80,7 @@ pub enum Opened {
         /// The audio file.
         path: PathBuf,
         /// Its samples, 16 kHz mono.
-        audio: facetalk_infer::audio::Audio,
+        audio: facetalk::audio::Audio,
         /// `STEM.tsv` beside it, if it exists.
         timings: Option<PathBuf>,
     },
@@ -88,7 +88,7 @@ pub enum Opened {
 
 /// The built-in head.
 pub fn default_rig() -> Result<Arc<MorphRig>, OpenError> {
-    facetalk_infer::assets::default_head()
+    facetalk::assets::default_head()
         .map(Arc::new)
         .map_err(|e| OpenError::DefaultHead(e.to_string()))
 }

@@ -5,12 +5,12 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use facetalk_core::Motion;
-use facetalk_infer::animator::{AnimatorError, ParseError, ProsodyError};
-use facetalk_infer::audio::Audio;
-use facetalk_infer::models::ModelError;
-use facetalk_infer::models::two_stage::{Animation, TwoStageModel};
-use facetalk_infer::{Prosody, Style, animate_phones, parse_phone_tsv};
+use facetalk::audio::Audio;
+use facetalk::intensity::Intensity;
+use facetalk::{
+    Driver, Error as FacetalkError, PhoneSettings, PhoneTimings, Prediction, Speech, SpeechModel,
+    Style, StyleSelection,
+};
 use thiserror::Error;
 
 use crate::clip::{Clip, Provenance};
@@ -22,6 +22,7 @@ pub const ANIMATOR_FPS: f32 = 30.0;
 
 /// Speech could not be animated. Every variant names the file concerned.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum SpeechError {
     /// No speech model is in use and there are no phone timings for the animator.
     #[error(
@@ -33,45 +34,13 @@ pub enum SpeechError {
         /// The audio file.
         audio: PathBuf,
     },
-    /// The phone timings could not be read.
-    #[error("{}: cannot read phone timings: {cause}", path.display())]
-    TimingsIo {
-        /// The file.
-        path: PathBuf,
-        /// The I/O error.
-        cause: std::io::Error,
-    },
-    /// The phone timings are malformed.
+    /// The model or the animator failed (the message names the file).
     #[error("{}: {cause}", path.display())]
-    Timings {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        cause: ParseError,
-    },
-    /// The audio could not be analysed for prosody.
-    #[error("{}: cannot analyse the speech: {cause}", path.display())]
-    Prosody {
+    Animate {
         /// The audio file.
         path: PathBuf,
         /// What went wrong.
-        cause: ProsodyError,
-    },
-    /// The animator rejected its input.
-    #[error("{}: cannot animate: {cause}", path.display())]
-    Animator {
-        /// The timing file.
-        path: PathBuf,
-        /// What went wrong.
-        cause: AnimatorError,
-    },
-    /// The model failed.
-    #[error("{}: the speech model failed: {cause}", path.display())]
-    Model {
-        /// The audio file.
-        path: PathBuf,
-        /// What went wrong.
-        cause: ModelError,
+        cause: Box<FacetalkError>,
     },
     /// The model predicts vertices, which the player does not play.
     #[error("model `{0}` predicts vertex offsets; the player plays ARKit blendshape models")]
@@ -86,41 +55,41 @@ pub struct LoadedModel {
     /// Its directory name, or "default".
     pub name: String,
     /// The model.
-    pub model: TwoStageModel,
+    pub model: Arc<SpeechModel>,
 }
 
 impl LoadedModel {
-    /// Loads the model exported to `dir` (`model.json` + weights).
-    pub fn load(dir: &Path) -> Result<Self, ModelError> {
+    /// Loads the model in `dir` (facetalk's export or a converted peer).
+    pub fn load(dir: &Path) -> Result<Self, FacetalkError> {
         Ok(Self {
             name: file_name(dir),
-            model: TwoStageModel::load(dir)?,
+            model: Arc::new(SpeechModel::from_path(dir)?),
         })
     }
 
     /// The model's style names (training subjects).
     pub fn styles(&self) -> &[String] {
-        &self.model.config().styles
+        self.model.styles()
     }
 
-    /// The style used unless the user picks another: `neutral` if the model has it, else the
-    /// first (as `facetalk animate` does).
+    /// The style used unless the user picks another (the library's default, as `facetalk
+    /// animate` uses).
     pub fn default_style(&self) -> usize {
-        self.styles()
-            .iter()
-            .position(|s| s == "neutral")
-            .unwrap_or(0)
+        match self.model.style(None) {
+            Ok(StyleSelection::Subject(i)) => i,
+            _ => 0,
+        }
     }
 }
 
 /// The name the player shows for the built-in model.
 pub const BUILT_IN_MODEL: &str = "built-in default";
 
-/// The speech model built into facetalk (`facetalk_infer::assets::default_model`).
-pub fn default_model() -> Result<LoadedModel, ModelError> {
+/// The speech model built into facetalk ([`SpeechModel::builtin`]).
+pub fn default_model() -> Result<LoadedModel, FacetalkError> {
     Ok(LoadedModel {
         name: BUILT_IN_MODEL.into(),
-        model: facetalk_infer::assets::default_model()?,
+        model: Arc::new(SpeechModel::builtin()?),
     })
 }
 
@@ -138,14 +107,14 @@ pub enum ModelChoice {
 
 /// What turns the speech into motion.
 #[derive(Clone)]
-pub enum Driver {
+pub enum Source {
     /// A speech model.
     Model(Arc<LoadedModel>),
     /// The phone-driven animator on these timings.
     PhoneAnimator(PathBuf),
 }
 
-impl Driver {
+impl Source {
     /// The model if one is loaded, else the animator if there are timings.
     pub fn choose(
         model: Option<&Arc<LoadedModel>>,
@@ -175,9 +144,10 @@ impl Driver {
 pub struct SpeechSettings {
     /// The model's style (an index into [`LoadedModel::styles`]).
     pub model_style: usize,
-    /// The animator's style preset (see `facetalk_infer::animator::STYLE_PRESETS`).
+    /// The animator's style preset (see `facetalk::animator::STYLE_PRESETS`).
     pub animator_style: String,
-    /// Scales every weight (then clamped to 0–1): 1 is as predicted.
+    /// Scales every weight about the neutral face, then clamps it to 0–1 (as `facetalk animate
+    /// --intensity`): 1 is as predicted; (0, 3].
     pub intensity: f32,
 }
 
@@ -191,49 +161,63 @@ impl Default for SpeechSettings {
     }
 }
 
-/// Animates `audio` (16 kHz mono, from `path`) with `driver` into a clip on the built-in head,
+/// Animates `audio` (16 kHz mono, from `path`) with `source` into a clip on the built-in head,
 /// reporting progress.
 pub fn animate_speech(
     path: &Path,
     audio: Arc<Audio>,
-    driver: &Driver,
+    source: &Source,
     settings: &SpeechSettings,
     progress: &Progress,
 ) -> Result<Clip, SpeechError> {
-    let (mut motion, provenance) = match driver {
-        Driver::Model(loaded) => {
+    let failed = |cause: FacetalkError| SpeechError::Animate {
+        path: path.to_path_buf(),
+        cause: Box::new(cause),
+    };
+    let speech = Speech {
+        path,
+        audio: &audio,
+    };
+    let (prediction, provenance) = match source {
+        Source::Model(loaded) => {
             progress.report("encoding the speech", 0.0);
             let styles = loaded.styles();
-            let style = settings.model_style.min(styles.len().saturating_sub(1));
-            let animation = loaded
-                .model
-                .animate_with_progress(&audio.samples, style, &mut |done, total| {
-                    progress.report("running the speech model", done as f32 / total as f32);
-                })
-                .map_err(|cause| SpeechError::Model {
-                    path: path.to_path_buf(),
-                    cause,
-                })?;
-            let Animation::Blendshapes(motion) = animation else {
-                return Err(SpeechError::VertexModel(loaded.name.clone()));
+            let style =
+                StyleSelection::Subject(settings.model_style.min(styles.len().saturating_sub(1)));
+            let driver = Driver::Model {
+                model: Arc::clone(&loaded.model),
+                style,
+                mode: facetalk::CodeTalkerMode::Exact,
             };
-            let style_name = styles
-                .get(style)
-                .cloned()
-                .unwrap_or_else(|| style.to_string());
+            let prediction = driver
+                .animate(Some(speech), None, &mut |done, total| {
+                    progress.report(
+                        "running the speech model",
+                        done as f32 / total.max(1) as f32,
+                    );
+                })
+                .map_err(failed)?;
             (
-                motion,
+                prediction,
                 Provenance::Model {
                     name: loaded.name.clone(),
-                    style: style_name,
+                    style: loaded.model.style_name(&style),
                 },
             )
         }
-        Driver::PhoneAnimator(timings) => {
+        Source::PhoneAnimator(timings) => {
             progress.report("animating the phones", 0.0);
-            let motion = animate_timings(path, &audio, timings, &settings.animator_style)?;
+            let phones = PhoneTimings::load(timings).map_err(failed)?;
+            let driver = Driver::Phones(PhoneSettings {
+                style: Style::preset(&settings.animator_style).unwrap_or_default(),
+                fps: ANIMATOR_FPS,
+                seed: 0,
+            });
+            let prediction = driver
+                .animate(Some(speech), Some(&phones), &mut |_, _| {})
+                .map_err(failed)?;
             (
-                motion,
+                prediction,
                 Provenance::PhoneAnimator {
                     timings: timings.clone(),
                     style: settings.animator_style.clone(),
@@ -241,52 +225,22 @@ pub fn animate_speech(
             )
         }
     };
-    apply_intensity(&mut motion, settings.intensity);
+    let Prediction::Blendshapes(mut motion) = prediction else {
+        let name = match source {
+            Source::Model(loaded) => loaded.name.clone(),
+            Source::PhoneAnimator(_) => "phone animator".into(),
+        };
+        return Err(SpeechError::VertexModel(name));
+    };
+    if settings.intensity != 1.0 {
+        let intensity = Intensity::new(settings.intensity).map_err(|e| failed(e.into()))?;
+        intensity.scale_weights(&mut motion);
+    }
     progress.report("done", 1.0);
     let mut clip = Clip::new(file_name(path), default_rig()?, motion, provenance);
     clip.audio = Some(audio);
     clip.audio_path = Some(path.to_path_buf());
     Ok(clip)
-}
-
-/// The phone-driven animator on `timings`, shaped by the speech's loudness and pitch.
-fn animate_timings(
-    path: &Path,
-    audio: &Audio,
-    timings: &Path,
-    style: &str,
-) -> Result<Motion, SpeechError> {
-    let text = std::fs::read_to_string(timings).map_err(|cause| SpeechError::TimingsIo {
-        path: timings.to_path_buf(),
-        cause,
-    })?;
-    let phones = parse_phone_tsv(&text).map_err(|cause| SpeechError::Timings {
-        path: timings.to_path_buf(),
-        cause,
-    })?;
-    let prosody = Prosody::from_samples(&audio.samples, audio.sample_rate, ANIMATOR_FPS).map_err(
-        |cause| SpeechError::Prosody {
-            path: path.to_path_buf(),
-            cause,
-        },
-    )?;
-    let style = Style::preset(style).unwrap_or_default();
-    animate_phones(&phones, Some(&prosody), &style, ANIMATOR_FPS, 0).map_err(|cause| {
-        SpeechError::Animator {
-            path: timings.to_path_buf(),
-            cause,
-        }
-    })
-}
-
-/// Scales every weight by `intensity`, clamped to 0–1.
-pub fn apply_intensity(motion: &mut Motion, intensity: f32) {
-    if intensity == 1.0 {
-        return;
-    }
-    for w in motion.frames.iter_mut().flatten() {
-        *w = (*w * intensity).clamp(0.0, 1.0);
-    }
 }
 
 #[cfg(test)]
@@ -299,7 +253,7 @@ mod tests {
 
     #[test]
     fn without_model_or_timings_the_error_says_what_to_do() {
-        let err = Driver::choose(None, None, Path::new("talk.wav"))
+        let err = Source::choose(None, None, Path::new("talk.wav"))
             .err()
             .unwrap();
         let text = err.to_string();
@@ -313,8 +267,8 @@ mod tests {
     #[test]
     fn the_animator_runs_on_timings_and_says_so() {
         let wav = samples_dir().join("hello.wav");
-        let audio = Arc::new(facetalk_infer::audio::load_audio_16k(&wav).unwrap());
-        let driver = Driver::choose(None, Some(&wav.with_extension("tsv")), &wav).unwrap();
+        let audio = Arc::new(facetalk::audio::load_audio_16k(&wav).unwrap());
+        let driver = Source::choose(None, Some(&wav.with_extension("tsv")), &wav).unwrap();
         let clip = animate_speech(
             &wav,
             audio,
@@ -337,10 +291,36 @@ mod tests {
     }
 
     #[test]
-    fn intensity_scales_and_clamps() {
-        let mut m = Motion::new(30.0, vec!["a".into()], vec![vec![0.4], vec![0.8]]).unwrap();
-        apply_intensity(&mut m, 1.5);
-        assert!((m.frames[0][0] - 0.6).abs() < 1e-6);
-        assert_eq!(m.frames[1][0], 1.0);
+    fn intensity_scales_and_clamps_as_the_cli_does() {
+        let wav = samples_dir().join("hello.wav");
+        let audio = Arc::new(facetalk::audio::load_audio_16k(&wav).unwrap());
+        let source = Source::choose(None, Some(&wav.with_extension("tsv")), &wav).unwrap();
+        let animate = |intensity| {
+            let settings = SpeechSettings {
+                intensity,
+                ..SpeechSettings::default()
+            };
+            animate_speech(
+                &wav,
+                Arc::clone(&audio),
+                &source,
+                &settings,
+                &Progress::default(),
+            )
+            .unwrap()
+            .motion
+        };
+        let plain = animate(1.0);
+        let mut expected = plain.clone();
+        Intensity::new(2.5).unwrap().scale_weights(&mut expected);
+        assert_eq!(animate(2.5), expected);
+        assert!(
+            expected
+                .frames
+                .iter()
+                .flatten()
+                .all(|w| (0.0..=1.0).contains(w))
+        );
+        assert_ne!(expected, plain);
     }
 }

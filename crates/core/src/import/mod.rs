@@ -15,6 +15,7 @@ pub use self::obj::load_obj_mesh;
 
 /// A head file could not be read. Every variant names the file.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum ImportError {
     /// The file (or a buffer it refers to) could not be read.
     #[error("{}: cannot read: {cause}", path.display())]

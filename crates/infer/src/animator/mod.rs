@@ -42,6 +42,7 @@ pub const MAX_FRAMES: usize = 2_000_000;
 
 /// Why phones could not be animated.
 #[derive(Clone, Debug, PartialEq, Error)]
+#[non_exhaustive]
 pub enum AnimatorError {
     /// A frame rate that is not in (0, [`MAX_FPS`]].
     #[error("fps must be positive, finite and at most {MAX_FPS}, got {0}")]

@@ -314,6 +314,7 @@ impl PhoneSegment {
 
 /// Why a sequence of segments is not a valid, time-ordered alignment.
 #[derive(Clone, Debug, PartialEq, Error)]
+#[non_exhaustive]
 pub enum SegmentProblem {
     /// A start or end time that is negative, infinite or NaN.
     #[error("time {0} is not a finite number of seconds ≥ 0")]
@@ -398,6 +399,7 @@ pub fn normalize_segments(segments: &mut [PhoneSegment]) -> Result<(), (usize, S
 
 /// What is wrong with one line of a phone TSV file.
 #[derive(Clone, Debug, PartialEq, Error)]
+#[non_exhaustive]
 pub enum ParseErrorKind {
     /// Not three columns.
     #[error("expected 3 columns (start, end, phone), found {0}")]

@@ -23,6 +23,7 @@ const PITCH_RATE_HZ: u32 = 16_000;
 
 /// Invalid prosody or audio.
 #[derive(Clone, Debug, PartialEq, Error)]
+#[non_exhaustive]
 pub enum ProsodyError {
     /// A frame rate that is not positive and finite.
     #[error("prosody fps must be positive and finite, got {0}")]

@@ -39,6 +39,7 @@ pub use peer::{Architecture, PeerConfig, PeerModel, PeerNet, VertexMotion};
 
 /// Why a peer model could not be loaded or run.
 #[derive(Debug, Error)]
+#[non_exhaustive]
 pub enum ModelError {
     /// A weights file is unreadable, or lacks a tensor of the expected name and shape.
     #[error(transparent)]

@@ -6,9 +6,9 @@
 
 use std::path::{Path, PathBuf};
 
+use facetalk::models::ModelError;
+use facetalk::models::two_stage::TwoStageModel;
 use facetalk_core::Weights;
-use facetalk_infer::models::ModelError;
-use facetalk_infer::models::two_stage::TwoStageModel;
 use serde_json::Value;
 
 /// The directory of fixture case `name`.

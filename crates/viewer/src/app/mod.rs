@@ -24,7 +24,7 @@ use crate::open::{Opened, default_rig, open_path};
 use crate::recent::RecentFiles;
 use crate::render::{Background, RenderSettings};
 use crate::speech::{
-    Driver, LoadedModel, ModelChoice, SpeechSettings, animate_speech, default_model,
+    LoadedModel, ModelChoice, Source, SpeechSettings, animate_speech, default_model,
 };
 use crate::transport::Transport;
 use crate::waveform::Waveform;
@@ -71,7 +71,7 @@ impl Side {
 /// Speech that was opened, kept to run again with other settings.
 struct SpeechSource {
     path: PathBuf,
-    audio: Arc<facetalk_infer::audio::Audio>,
+    audio: Arc<facetalk::audio::Audio>,
     timings: Option<PathBuf>,
 }
 
@@ -297,7 +297,7 @@ impl ViewerApp {
             return;
         };
         let main =
-            match Driver::choose(self.model.as_ref(), speech.timings.as_deref(), &speech.path) {
+            match Source::choose(self.model.as_ref(), speech.timings.as_deref(), &speech.path) {
                 Ok(driver) => driver,
                 Err(e) => {
                     self.status = e.to_string();
@@ -306,10 +306,10 @@ impl ViewerApp {
             };
         let mut drivers = vec![(main, Side::Main)];
         if self.compare_drivers
-            && matches!(drivers[0].0, Driver::Model(_))
+            && matches!(drivers[0].0, Source::Model(_))
             && let Some(timings) = &speech.timings
         {
-            drivers.push((Driver::PhoneAnimator(timings.clone()), Side::Compare));
+            drivers.push((Source::PhoneAnimator(timings.clone()), Side::Compare));
         }
         let path = speech.path.clone();
         let audio = Arc::clone(&speech.audio);

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use facetalk_infer::animator::STYLE_PRESETS;
+use facetalk::animator::STYLE_PRESETS;
 
 use crate::job::Job;
 use crate::open::file_name;
@@ -50,7 +50,7 @@ pub fn ui(
                 ui.selectable_value(&mut settings.animator_style, preset.to_string(), preset);
             }
         });
-    ui.add(egui::Slider::new(&mut settings.intensity, 0.0..=2.0).text("intensity"));
+    ui.add(egui::Slider::new(&mut settings.intensity, 0.05..=3.0).text("intensity"));
     ui.checkbox(compare, "Compare: model left, phone animator right");
     match speech {
         Some((path, timings)) => {

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use facetalk_infer::audio::Audio;
+use facetalk::audio::Audio;
 use rodio::{ChannelCount, SampleRate, Source};
 
 /// Frames per device buffer asked for (about 21 ms at 48 kHz).

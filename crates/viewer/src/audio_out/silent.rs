@@ -5,7 +5,7 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use facetalk_infer::audio::Audio;
+use facetalk::audio::Audio;
 
 /// No audio device: the player was built without sound. It cannot be opened, so none exists.
 pub enum AudioOutput {}

@@ -35,6 +35,7 @@ pub const SAMPLE_RATE: u32 = 16000;
 
 /// Why a model cannot run as a stream that equals its offline output.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Error)]
+#[non_exhaustive]
 pub enum NotStreamable {
     /// The front end normalises the log-mel over the whole utterance.
     #[error(
@@ -409,6 +410,12 @@ impl<'m> MotionStream<'m> {
     /// Ends the audio and returns the frames not yet returned: `N·fps // 16000` frames in all
     /// for `N` samples (none if the audio was shorter than one frame).
     pub fn finish(mut self) -> Result<Vec<Vec<f32>>, ModelError> {
+        self.end()
+    }
+
+    /// [`finish`](Self::finish) in place, for owners that keep the stream (the live session):
+    /// nothing may be pushed afterwards.
+    pub(crate) fn end(&mut self) -> Result<Vec<Vec<f32>>, ModelError> {
         let decoded = self.pipeline.finish(None)?;
         Ok(self.emit(decoded))
     }

@@ -573,7 +573,7 @@ fn converted_model_writes_glb_and_obj_frames_with_its_topology() {
 /// that every blendshape output takes, equal to the library's.
 #[test]
 fn own_model_from_the_command_line() {
-    use facetalk_infer::models::two_stage::{Animation, TwoStageModel};
+    use facetalk::models::two_stage::{Animation, TwoStageModel};
     let dir = tempfile::tempdir().unwrap();
     let model = repo("tests/fixtures/model/tiny_two_stage");
     let wav = repo("assets/samples/hello.wav");
@@ -593,7 +593,7 @@ fn own_model_from_the_command_line() {
         assert_ok(&facetalk(&args));
     }
     let motion: Motion = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    let samples = facetalk_infer::audio::load_audio_16k(&wav).unwrap().samples;
+    let samples = facetalk::audio::load_audio_16k(&wav).unwrap().samples;
     let Animation::Blendshapes(want) = TwoStageModel::load(&model)
         .unwrap()
         .animate(&samples, 2)
@@ -625,7 +625,7 @@ fn own_model_from_the_command_line() {
     assert!(!bad_style.status.success());
     assert!(
         String::from_utf8_lossy(&bad_style.stderr)
-            .contains("--style `7`: the model's styles are style0, style1, style2")
+            .contains("--style: style `7`: the model's styles are style0, style1, style2")
     );
 }
 
@@ -671,7 +671,7 @@ fn glb_has_the_speech_beside_it_as_16_bit_16k_mono_wav() {
         (spec.channels, spec.sample_rate, spec.bits_per_sample),
         (1, 16_000, 16)
     );
-    let loaded = facetalk_infer::audio::load_audio_16k(&wav).unwrap().samples;
+    let loaded = facetalk::audio::load_audio_16k(&wav).unwrap().samples;
     assert_eq!(samples.len(), loaded.len());
     for (&s, &l) in samples.iter().zip(&loaded) {
         assert!((f32::from(s) / 32767.0 - l).abs() <= 1.0 / 32767.0);
@@ -1010,7 +1010,7 @@ fn unusual_speech_gives_a_valid_animation() {
     assert_eq!(motion_of(&out).frames.len(), 100);
 
     // 8 kHz stereo and 48 kHz float reach the model as 16 kHz mono, as the library loads them.
-    use facetalk_infer::models::two_stage::{Animation, TwoStageModel};
+    use facetalk::models::two_stage::{Animation, TwoStageModel};
     let loaded = TwoStageModel::load(&model).unwrap();
     for (name, secs) in [("tone_8k_stereo.wav", 0.5), ("tone_48k_float.wav", 0.25)] {
         let input = repo("tests/fixtures/audio").join(name);
@@ -1025,9 +1025,7 @@ fn unusual_speech_gives_a_valid_animation() {
         ]));
         let motion = motion_of(&out);
         assert_eq!(motion.frames.len(), (secs * 30.0) as usize, "{name}");
-        let samples = facetalk_infer::audio::load_audio_16k(&input)
-            .unwrap()
-            .samples;
+        let samples = facetalk::audio::load_audio_16k(&input).unwrap().samples;
         let Animation::Blendshapes(want) = loaded.animate(&samples, 0).unwrap() else {
             panic!("an ARKit model");
         };
@@ -1315,7 +1313,7 @@ fn walk(dir: &Path) -> Vec<PathBuf> {
 
 #[test]
 fn speech_alone_runs_the_built_in_model() {
-    use facetalk_infer::models::two_stage::Animation;
+    use facetalk::models::two_stage::Animation;
     let dir = tempfile::tempdir().unwrap();
     let wav = repo("assets/samples/hello.wav");
     let (json, glb) = (dir.path().join("talk.json"), dir.path().join("talk.glb"));
@@ -1328,9 +1326,9 @@ fn speech_alone_runs_the_built_in_model() {
         ]));
     }
     let motion: Motion = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    let model = facetalk_infer::assets::default_model().unwrap();
+    let model = facetalk::assets::default_model().unwrap();
     let neutral = model.config().styles.iter().position(|s| s == "neutral");
-    let samples = facetalk_infer::audio::load_audio_16k(&wav).unwrap().samples;
+    let samples = facetalk::audio::load_audio_16k(&wav).unwrap().samples;
     let Animation::Blendshapes(want) = model.animate(&samples, neutral.unwrap()).unwrap() else {
         panic!("the default model is an ARKit model");
     };

@@ -1,14 +1,14 @@
 //! The options `animate` and `batch` share: what makes the motion and how it is finished.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
-use anyhow::Result;
+use anyhow::{Context, Result, bail};
 use clap::Args;
-use facetalk_infer::intensity::Intensity;
+use facetalk::intensity::Intensity;
+use facetalk::{CodeTalkerMode, Driver, PhoneSettings, SpeechModel, load_style};
 
-use super::animate::{Animator, Finish};
-use super::model_driven::{LoadedModel, parse_mode};
-use super::phone_driven::{PhoneSettings, load_style};
+use super::animate::Finish;
 
 /// How motion is made and written.
 #[derive(Args, Clone, Debug)]
@@ -28,8 +28,8 @@ pub struct MotionOptions {
     #[arg(long, default_value_t = 30.0)]
     pub fps: f32,
     /// Phone-driven: a style preset (see `facetalk info`; default `neutral`) or a JSON file of
-    /// style parameters. With `--model`: the index of the training subject whose style to use
-    /// (default 0).
+    /// style parameters. With a model: a style name or index (default `neutral`), or for a
+    /// converted model the index of the training subject whose style to use (default 0).
     #[arg(long)]
     pub style: Option<String>,
     /// With `--model`: blend two training subjects' styles, `FIRST:SECOND:WEIGHT`.
@@ -49,16 +49,31 @@ pub struct MotionOptions {
 }
 
 impl MotionOptions {
-    /// The animator: `model` (from `--model` or the default model), or without one the
-    /// phone-driven animator.
-    pub fn animator(&self, model: Option<LoadedModel>) -> Result<Animator> {
+    /// The model `--model` names, else the built-in one.
+    pub fn load_model(&self) -> Result<SpeechModel> {
+        match &self.model {
+            Some(dir) => Ok(SpeechModel::from_path(dir)?),
+            None => SpeechModel::builtin().context("the built-in model is damaged"),
+        }
+    }
+
+    /// The driver: `model` with `--style`/`--style-mix` and `--mode`, or without one the
+    /// phone-driven animator with `--style`, `--fps` and `--seed`.
+    pub fn driver(&self, model: Option<SpeechModel>) -> Result<Driver> {
         match model {
             Some(model) => {
-                let style = model.style(self.style.as_deref(), self.style_mix.as_deref())?;
+                let style = match &self.style_mix {
+                    Some(mix) => model.style_mix(mix).context("--style-mix")?,
+                    None => model.style(self.style.as_deref()).context("--style")?,
+                };
                 let mode = parse_mode(&self.mode)?;
-                Ok(Animator::Model { model, style, mode })
+                Ok(Driver::Model {
+                    model: Arc::new(model),
+                    style,
+                    mode,
+                })
             }
-            None => Ok(Animator::Phones(PhoneSettings {
+            None => Ok(Driver::Phones(PhoneSettings {
                 style: load_style(self.style.as_deref().unwrap_or("neutral"))?,
                 fps: self.fps,
                 seed: self.seed,
@@ -73,5 +88,23 @@ impl MotionOptions {
             vertices: self.vertices,
             intensity: self.intensity,
         }
+    }
+}
+
+/// Parses `--mode exact|fast[:WINDOW]`.
+pub fn parse_mode(mode: &str) -> Result<CodeTalkerMode> {
+    match mode.split_once(':') {
+        None if mode == "exact" => Ok(CodeTalkerMode::Exact),
+        None if mode == "fast" => Ok(CodeTalkerMode::fast()),
+        Some(("fast", window)) => {
+            let window: usize = window
+                .parse()
+                .with_context(|| format!("--mode `{mode}`: `{window}` is not a frame count"))?;
+            if window < 2 {
+                bail!("--mode `{mode}`: the window must be at least 2 frames");
+            }
+            Ok(CodeTalkerMode::Fast { window })
+        }
+        _ => bail!("--mode `{mode}`: use exact, fast or fast:WINDOW"),
     }
 }

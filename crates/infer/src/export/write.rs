@@ -1,22 +1,29 @@
-//! Output paths and formats: where a motion goes and how it is written.
+//! Output paths and formats: the format an output path asks for ([`OutputFormat::of`]), and a
+//! prediction written in it ([`write_prediction`]) — atomically (a temporary file renamed into
+//! place), so an output is complete or absent.
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
 use facetalk_core::gltf_export::animation_glb;
 use facetalk_core::import::load_gltf_rig;
 use facetalk_core::output::write_atomic;
 use facetalk_core::{MorphRig, Motion};
-use facetalk_infer::assets::default_head;
-use facetalk_infer::audio::Audio;
-use facetalk_infer::export::avatar::animate_avatar;
-use facetalk_infer::export::mouth_cues::{mouth_cues, rhubarb_tsv};
-use facetalk_infer::export::obj_sequence::{write_obj_frames, write_obj_sequence};
-use facetalk_infer::export::vertex_glb::vertex_motion_glb;
-use facetalk_infer::export::visemes::ovr_visemes;
-use facetalk_infer::export::wav::wav_bytes;
-use facetalk_infer::export::{live_link, npy};
-use facetalk_infer::models::VertexMotion;
+
+use super::ExportError;
+use super::avatar::animate_avatar;
+use super::mouth_cues::{mouth_cues, rhubarb_tsv};
+use super::obj_sequence::{write_obj_frames, write_obj_sequence};
+use super::vertex_glb::vertex_motion_glb;
+use super::visemes::ovr_visemes;
+use super::wav::wav_bytes;
+use super::{live_link, npy};
+use crate::Error;
+use crate::assets::default_head;
+use crate::driver::Speech;
+use crate::models::VertexMotion;
+use crate::speech_model::{Prediction, SpeechModel, VertexTopology};
+
+type Result<T> = std::result::Result<T, Error>;
 
 /// Where and how the motion goes.
 pub struct Target<'a> {
@@ -28,17 +35,9 @@ pub struct Target<'a> {
     pub vertices: bool,
 }
 
-/// The speech a motion was made from: its file and its decoded audio.
-#[derive(Clone, Copy)]
-pub struct Speech<'a> {
-    /// The file.
-    pub path: &'a Path,
-    /// Its samples.
-    pub audio: &'a Audio,
-}
-
 /// Output formats, chosen by the output path.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum OutputFormat {
     /// `.glb`: the head (or avatar) with the animation, and the speech beside it as `.wav`.
     Glb,
@@ -72,7 +71,18 @@ const ENDINGS: [(&str, OutputFormat); 7] = [
 
 impl OutputFormat {
     /// The format `path` asks for.
-    pub fn of(path: &Path) -> Result<Self> {
+    ///
+    /// ```
+    /// use std::path::Path;
+    /// use facetalk::export::write::OutputFormat;
+    ///
+    /// assert_eq!(OutputFormat::of(Path::new("talk.glb"))?, OutputFormat::Glb);
+    /// assert_eq!(OutputFormat::of(Path::new("talk.visemes.json"))?, OutputFormat::VisemesJson);
+    /// assert_eq!(OutputFormat::of(Path::new("frames/"))?, OutputFormat::ObjDirectory);
+    /// assert!(OutputFormat::of(Path::new("talk.mp4")).is_err());
+    /// # Ok::<(), facetalk::export::ExportError>(())
+    /// ```
+    pub fn of(path: &Path) -> std::result::Result<Self, ExportError> {
         let text = path.as_os_str().to_string_lossy();
         if path.is_dir() || text.ends_with('/') {
             return Ok(Self::ObjDirectory);
@@ -80,11 +90,12 @@ impl OutputFormat {
         let name = text.to_ascii_lowercase();
         match ENDINGS.iter().find(|(ending, _)| name.ends_with(ending)) {
             Some((_, format)) => Ok(*format),
-            None => bail!(
-                "{}: unknown output format (use .glb, .json, .csv, .npy, .visemes.json, \
-                 .visemes.csv, .rhubarb.tsv, or a directory ending in /)",
-                path.display()
-            ),
+            None => Err(ExportError::Invalid {
+                path: path.to_path_buf(),
+                detail: "unknown output format (use .glb, .json, .csv, .npy, .visemes.json, \
+                         .visemes.csv, .rhubarb.tsv, or a directory ending in /)"
+                    .into(),
+            }),
         }
     }
 
@@ -108,17 +119,26 @@ pub fn write_motion(
 ) -> Result<Vec<String>> {
     let out = target.output;
     let write = |bytes: &[u8]| {
-        write_atomic(out, bytes).with_context(|| format!("{}: cannot write", out.display()))
+        write_atomic(out, bytes).map_err(|cause| ExportError::Write {
+            path: out.to_path_buf(),
+            cause,
+        })
     };
     let mut notes = Vec::new();
     match format {
         OutputFormat::Json => {
-            let mut value = serde_json::to_value(motion)?;
+            let invalid = |e: serde_json::Error| ExportError::Invalid {
+                path: out.to_path_buf(),
+                detail: e.to_string(),
+            };
+            let mut value = serde_json::to_value(motion).map_err(invalid)?;
             value["audio"] = serde_json::json!(speech.map(|s| s.path.display().to_string()));
-            write(serde_json::to_string(&value)?.as_bytes())?;
+            write(serde_json::to_string(&value).map_err(invalid)?.as_bytes())?;
         }
         OutputFormat::LiveLinkCsv => write(live_link::to_csv(motion).as_bytes())?,
-        OutputFormat::Npy if !target.vertices => write(&npy::weights_npy(motion)?)?,
+        OutputFormat::Npy if !target.vertices => {
+            write(&npy::weights_npy(motion).map_err(|e| npy_failed(out, e))?)?
+        }
         OutputFormat::Npy => {
             let rig = load_rig(target.face)?;
             write(&npy::vertices_npy(&rig, motion)?)?;
@@ -132,10 +152,12 @@ pub fn write_motion(
         }
         OutputFormat::Glb => {
             let glb = match target.face {
-                None => animation_glb(&load_rig(None)?, Some(motion))?,
+                None => animation_glb(&load_rig(None)?, Some(motion)).map_err(ExportError::from)?,
                 Some(avatar) => {
-                    let bytes = std::fs::read(avatar)
-                        .with_context(|| format!("{}: cannot read the avatar", avatar.display()))?;
+                    let bytes = std::fs::read(avatar).map_err(|cause| ExportError::Io {
+                        path: avatar.to_path_buf(),
+                        cause,
+                    })?;
                     let (glb, reports) = animate_avatar(&bytes, avatar, motion)?;
                     for report in &reports {
                         let r = &report.retarget;
@@ -185,7 +207,11 @@ fn write_glb_with_speech(
             // Best effort: the error about the GLB is the one to report.
             let _ = std::fs::remove_file(wav);
         }
-        return Err(e).with_context(|| format!("{}: cannot write", out.display()));
+        return Err(ExportError::Write {
+            path: out.to_path_buf(),
+            cause: e,
+        }
+        .into());
     }
     Ok(())
 }
@@ -206,7 +232,10 @@ fn write_speech_beside(
         return Ok(None);
     }
     let bytes = wav_bytes(speech.audio, &wav)?;
-    write_atomic(&wav, &bytes).with_context(|| format!("{}: cannot write", wav.display()))?;
+    write_atomic(&wav, &bytes).map_err(|cause| ExportError::Write {
+        path: wav.clone(),
+        cause,
+    })?;
     Ok(Some(wav))
 }
 
@@ -218,22 +247,20 @@ fn is_same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
-/// The built-in head, or the avatar's morph rig.
-fn load_rig(face: Option<&Path>) -> Result<MorphRig> {
-    match face {
-        None => default_head().context("the built-in head is damaged"),
-        Some(path) => Ok(load_gltf_rig(path)?),
+/// An in-memory NPY encoding that failed.
+fn npy_failed(out: &Path, e: std::io::Error) -> ExportError {
+    ExportError::Invalid {
+        path: out.to_path_buf(),
+        detail: format!("cannot encode NPY: {e}"),
     }
 }
 
-/// A vertex model's neutral mesh: the template positions (`[V, 3]` flattened) and, if known,
-/// its triangles.
-#[derive(Clone, Copy)]
-pub struct VertexTopology<'a> {
-    /// The template the predicted positions move about.
-    pub template: &'a [f32],
-    /// Three vertex indices per triangle, if the model directory holds them.
-    pub triangles: Option<&'a [u32]>,
+/// The built-in head, or the avatar's morph rig.
+fn load_rig(face: Option<&Path>) -> Result<MorphRig> {
+    match face {
+        None => Ok(default_head()?),
+        Some(path) => Ok(load_gltf_rig(path)?),
+    }
 }
 
 /// Writes vertex motion (a FLAME/VOCASET-style model's output, positions with the template
@@ -250,9 +277,12 @@ pub fn write_vertex_motion(
     let mut notes = Vec::new();
     match format {
         OutputFormat::Npy => {
-            let bytes = npy::positions_npy(&motion.positions, motion.vertex_count)?;
-            write_atomic(out, &bytes)
-                .with_context(|| format!("{}: cannot write", out.display()))?;
+            let bytes = npy::positions_npy(&motion.positions, motion.vertex_count)
+                .map_err(|e| npy_failed(out, e))?;
+            write_atomic(out, &bytes).map_err(|cause| ExportError::Write {
+                path: out.to_path_buf(),
+                cause,
+            })?;
         }
         OutputFormat::ObjDirectory => {
             let triangles: Vec<[u32; 3]> = mesh
@@ -271,12 +301,14 @@ pub fn write_vertex_motion(
                 triangles: Some(triangles),
             }) = mesh
             else {
-                bail!(
-                    "{}: a GLB needs the template's triangles, which this model directory lacks: \
-                     convert it again with --topology MESH.obj|.ply (e.g. FLAME_sample.ply), or \
-                     write .npy or a directory of OBJ frames",
-                    out.display()
-                );
+                return Err(ExportError::Invalid {
+                    path: out.to_path_buf(),
+                    detail: "a GLB needs the template's triangles, which this model directory \
+                             lacks: convert it again with --topology MESH.obj|.ply (e.g. \
+                             FLAME_sample.ply), or write .npy or a directory of OBJ frames"
+                        .into(),
+                }
+                .into());
             };
             let template: Vec<[f32; 3]> = template
                 .chunks_exact(3)
@@ -285,10 +317,45 @@ pub fn write_vertex_motion(
             let glb = vertex_motion_glb(out, &template, triangles, &motion.positions, motion.fps)?;
             write_glb_with_speech(out, &glb, speech, &mut notes)?;
         }
-        _ => bail!(
-            "{}: a vertex model writes .glb, .npy (T×V×3 positions) or a directory of OBJ frames",
-            out.display()
-        ),
+        _ => {
+            return Err(ExportError::Invalid {
+                path: out.to_path_buf(),
+                detail: "a vertex model writes .glb, .npy (T×V×3 positions) or a directory of \
+                         OBJ frames"
+                    .into(),
+            }
+            .into());
+        }
     }
     Ok(notes)
+}
+
+/// Writes what a model or the phone-driven animator predicted, in `format` at `target`: blendshape
+/// motion on the built-in head or `target.face`, vertex motion on `model`'s template (which a
+/// vertex prediction needs). Returns notes for the user.
+pub fn write_prediction(
+    prediction: &Prediction,
+    model: Option<&SpeechModel>,
+    format: OutputFormat,
+    target: &Target<'_>,
+    speech: Option<Speech<'_>>,
+) -> Result<Vec<String>> {
+    match prediction {
+        Prediction::Blendshapes(motion) => write_motion(motion, format, target, speech),
+        Prediction::Vertices(motion) => {
+            if target.face.is_some() {
+                return Err(Error::Unsupported(
+                    "an avatar (--face) needs a blendshape model; this one predicts vertices"
+                        .into(),
+                ));
+            }
+            write_vertex_motion(
+                motion,
+                model.and_then(SpeechModel::topology),
+                format,
+                target.output,
+                speech,
+            )
+        }
+    }
 }

@@ -12,15 +12,15 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
+use facetalk::Driver;
+use facetalk::export::write::OutputFormat;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use serde_json::json;
 
 use super::UsageError;
-use super::animate::{self, Animator, Finish, Job};
-use super::model_driven::{LoadedModel, default_model};
+use super::animate::{self, Finish, Job};
 use super::options::MotionOptions;
-use super::outputs::OutputFormat;
 
 /// The audio files a batch takes, by extension (case ignored).
 pub const AUDIO_EXTENSIONS: [&str; 4] = ["wav", "flac", "mp3", "ogg"];
@@ -146,13 +146,10 @@ pub fn run(args: &BatchArgs, options: &MotionOptions) -> Result<ExitCode> {
     }
 
     let model = match &options.model {
-        Some(dir) => Some(LoadedModel::load(dir)?),
         None if args.phones_beside => None,
-        None => Some(default_model()?),
+        _ => Some(options.load_model()?),
     };
-    let animator = options
-        .animator(model)
-        .map_err(|e| usage(format!("{e:#}")))?;
+    let animator = options.driver(model).map_err(|e| usage(format!("{e:#}")))?;
     let finish = options.finish();
 
     let mut speech_files = Vec::new();
@@ -227,7 +224,7 @@ fn plan(
     speech_files: &[PathBuf],
     args: &BatchArgs,
     format: OutputFormat,
-    animator: &Animator,
+    animator: &Driver,
 ) -> Vec<Item> {
     let ending = format.ending().unwrap_or_default();
     let mut taken: HashMap<PathBuf, PathBuf> = HashMap::new();
@@ -254,7 +251,7 @@ fn plan(
             } else {
                 taken.insert(output.clone(), input.clone());
             }
-            if refused.is_none() && matches!(animator, Animator::Phones(_)) && !phones.is_file() {
+            if refused.is_none() && matches!(animator, Driver::Phones(_)) && !phones.is_file() {
                 refused = Some(format!(
                     "no phone timings beside it ({}): without --model, batch animates from a \
                      .tsv of phone timings beside each speech file until the default speech \
@@ -276,7 +273,7 @@ fn plan(
 fn process(
     item: &Item,
     format: OutputFormat,
-    animator: &Animator,
+    animator: &Driver,
     finish: &Finish,
     force: bool,
     report: &Report,

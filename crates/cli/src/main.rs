@@ -7,16 +7,16 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use facetalk::SpeechModel;
+use facetalk::animator::STYLE_PRESETS;
+use facetalk::assets::default_head;
+use facetalk::export::write::OutputFormat;
 use facetalk_core::arkit::ARKIT_NAMES;
-use facetalk_infer::animator::STYLE_PRESETS;
-use facetalk_infer::assets::default_head;
 
 use cli::UsageError;
 use cli::animate::{Job, animate};
 use cli::batch::{self, BatchArgs};
-use cli::model_driven::{LoadedModel, default_model};
 use cli::options::MotionOptions;
-use cli::outputs::OutputFormat;
 
 /// Speech in, a talking 3D face out.
 #[derive(Parser)]
@@ -98,7 +98,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Batch { args, options } => batch::run(&args, &options),
         Command::Info { model: Some(dir) } => {
-            LoadedModel::load(&dir)?.describe(&dir);
+            let model = SpeechModel::from_path(&dir)?;
+            println!("model: {}", dir.display());
+            println!("{}", model.describe());
             Ok(ExitCode::SUCCESS)
         }
         Command::Info { model: None } => {
@@ -121,27 +123,20 @@ fn animate_one(
     }
     let model = match (&phones, &options.model) {
         (Some(_), _) => None,
-        (None, Some(dir)) => {
-            if speech.is_none() {
-                bail!("--model needs the SPEECH to animate");
-            }
-            Some(LoadedModel::load(dir)?)
+        (None, Some(_)) if speech.is_none() => bail!("--model needs the SPEECH to animate"),
+        (None, None) if speech.is_none() => {
+            bail!("give the SPEECH to animate (or --phones TIMINGS.tsv)")
         }
-        (None, None) => {
-            if speech.is_none() {
-                bail!("give the SPEECH to animate (or --phones TIMINGS.tsv)");
-            }
-            Some(default_model()?)
-        }
+        (None, _) => Some(options.load_model()?),
     };
-    let animator = options.animator(model)?;
+    let driver = options.driver(model)?;
     let job = Job {
         speech: speech.as_deref(),
         phones: phones.as_deref(),
         output: &output,
         format,
     };
-    let written = animate(&job, &animator, &options.finish())?;
+    let written = animate(&job, &driver, &options.finish())?;
     for note in &written.notes {
         eprintln!("{note}");
     }

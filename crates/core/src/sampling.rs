@@ -1,7 +1,7 @@
 //! A motion laid onto a rig: its channels matched to the rig's targets by name, and the weights
 //! at any time, interpolated linearly between frames.
 
-use facetalk_core::{MorphRig, Motion};
+use crate::{MorphRig, Motion};
 
 /// Per-frame weights in the rig's target order.
 #[derive(Clone, Debug, PartialEq)]
@@ -18,7 +18,27 @@ impl RigMotion {
     /// `motion` matched onto `rig`'s targets (case-insensitive names; targets with no channel
     /// stay at 0).
     pub fn new(motion: &Motion, rig: &MorphRig) -> Self {
-        let (frames, unused_channels) = motion.remap(&rig.target_names());
+        Self::for_targets(motion, &rig.target_names())
+    }
+
+    /// `motion` matched onto morph targets of these names, in this order (an engine's mesh;
+    /// case-insensitive; targets with no channel stay at 0).
+    ///
+    /// ```
+    /// use facetalk_core::{Motion, RigMotion};
+    ///
+    /// let names = vec!["jawOpen".to_string(), "mouthClose".to_string()];
+    /// let motion = Motion::new(30.0, names, vec![vec![0.0, 0.0], vec![0.6, 0.3]])?;
+    /// // An avatar whose targets are named differently in case, with one non-ARKit target.
+    /// let on_avatar = RigMotion::for_targets(&motion, &["JawOpen", "Frown_custom"]);
+    /// let mut weights = Vec::new();
+    /// on_avatar.weights_at(0.5 / 30.0, &mut weights); // halfway between the two frames
+    /// assert_eq!(weights, [0.3, 0.0]);
+    /// assert_eq!(on_avatar.unused_channels, ["mouthClose"]);
+    /// # Ok::<(), facetalk_core::MotionError>(())
+    /// ```
+    pub fn for_targets(motion: &Motion, target_names: &[&str]) -> Self {
+        let (frames, unused_channels) = motion.remap(target_names);
         Self {
             fps: motion.fps,
             frames,
@@ -60,7 +80,7 @@ impl RigMotion {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use facetalk_core::{Material, Mesh, MorphTarget};
+    use crate::{Material, Mesh, MorphTarget};
 
     fn rig() -> MorphRig {
         let mesh = Mesh::from_triangles(
