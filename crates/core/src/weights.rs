@@ -237,6 +237,38 @@ impl Weights {
         })
     }
 
+    /// The tensor `name` as its stored half-precision values if it is stored as `F16` (`None` for
+    /// any other dtype: read those with [`get`](Self::get)); it must have exactly the shape
+    /// `expected`. For kernels that keep the weights in `f16`.
+    pub fn get_f16(
+        &self,
+        name: &str,
+        expected: &[usize],
+    ) -> Result<Option<Vec<half::f16>>, WeightsError> {
+        let found = self.shape_of(name)?;
+        if found != expected {
+            return Err(WeightsError::Shape {
+                path: self.path.clone(),
+                name: name.to_string(),
+                expected: expected.to_vec(),
+                found,
+            });
+        }
+        let info = self.metadata.info(name).ok_or_else(|| self.missing(name))?;
+        if info.dtype != Dtype::F16 {
+            return Ok(None);
+        }
+        let (start, end) = info.data_offsets;
+        // In bounds: see `get_any_shape`.
+        let bytes = &self.mmap[self.data_start + start..self.data_start + end];
+        Ok(Some(
+            bytes
+                .chunks_exact(2)
+                .map(|b| half::f16::from_le_bytes([b[0], b[1]]))
+                .collect(),
+        ))
+    }
+
     /// The integer tensor `name` (I32, I64, U32 or U16, such as a mesh's triangle indices) as
     /// `u32`, with its shape; negative values and values of `bound` or more are an error.
     pub fn get_indices(
@@ -342,6 +374,16 @@ impl<'a> WeightsPrefix<'a> {
         self.weights.get(&self.full_name(name), expected)
     }
 
+    /// The tensor `name` under this prefix as its stored `f16` values, `None` if it is stored in
+    /// another dtype ([`Weights::get_f16`]).
+    pub fn get_f16(
+        &self,
+        name: &str,
+        expected: &[usize],
+    ) -> Result<Option<Vec<half::f16>>, WeightsError> {
+        self.weights.get_f16(&self.full_name(name), expected)
+    }
+
     /// The tensor `name` under this prefix if it exists (with the shape `expected`), else `None`.
     pub fn get_optional(
         &self,
@@ -353,5 +395,44 @@ impl<'a> WeightsPrefix<'a> {
         } else {
             Ok(None)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use safetensors::tensor::TensorView;
+
+    use super::*;
+
+    #[test]
+    fn f16_tensors_are_read_as_stored() {
+        let halves: Vec<half::f16> = [1.5f32, -2.0, 6.1e-5]
+            .iter()
+            .map(|&v| half::f16::from_f32(v))
+            .collect();
+        let half_bytes: Vec<u8> = halves.iter().flat_map(|h| h.to_le_bytes()).collect();
+        let float_bytes: Vec<u8> = [1.0f32, 2.0].iter().flat_map(|v| v.to_le_bytes()).collect();
+        let views = [
+            (
+                "half",
+                TensorView::new(Dtype::F16, vec![3], &half_bytes).unwrap(),
+            ),
+            (
+                "float",
+                TensorView::new(Dtype::F32, vec![2], &float_bytes).unwrap(),
+            ),
+        ];
+        let bytes = safetensors::serialize(views, None).unwrap();
+        let weights = Weights::from_bytes(bytes, "<test>").unwrap();
+        assert_eq!(weights.get_f16("half", &[3]).unwrap(), Some(halves));
+        assert_eq!(weights.prefix("").get_f16("float", &[2]).unwrap(), None);
+        assert!(matches!(
+            weights.get_f16("half", &[2]),
+            Err(WeightsError::Shape { .. })
+        ));
+        assert!(matches!(
+            weights.get_f16("absent", &[1]),
+            Err(WeightsError::Missing { .. })
+        ));
     }
 }

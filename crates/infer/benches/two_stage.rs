@@ -20,7 +20,8 @@
 //!
 //! Printed: the machine and its load; the measured FMA peak of one core and the dense layers'
 //! throughput (batch-invariant products on the model's shapes) as a share of it, both per CPU
-//! second of the measuring thread; offline real-time factors (audio seconds per second of wall
+//! second of the measuring thread; the Whisper encoder's products with `f32` and with `f16` panels
+//! (GFLOP/s, GB/s of weight read, the ratio; same process, same values); offline real-time factors (audio seconds per second of wall
 //! time, and per second of the process's CPU time, which a loaded machine does not inflate) on
 //! each thread count and length, working memory, and the ratio to PyTorch; streaming in chunks of
 //! `--chunk-ms` (the time of each push that completes a frame, CPU time per frame, the model's
@@ -39,7 +40,7 @@ use common::{
 use facetalk::audio::load_audio_16k;
 use facetalk::models::two_stage::{Animation, TwoStageModel};
 use facetalk_core::Tensor;
-use facetalk_core::ops::InvariantLinear;
+use facetalk_core::ops::{InvariantLinear, f16};
 use serde_json::{Value, json};
 
 const SAMPLE_RATE: usize = 16000;
@@ -70,6 +71,39 @@ fn frames_of(animation: Animation) -> Vec<Vec<f32>> {
             .map(|f| f.iter().flatten().copied().collect())
             .collect(),
     }
+}
+
+/// CPU time of this process (all its threads) in seconds from `clock_gettime`, to the
+/// nanosecond: per push of a stream, where `/proc`'s figures, updated at scheduler ticks, are too
+/// coarse. On a loaded machine it leaves out the time other processes hold the core, which the
+/// wall clock of a push includes.
+#[cfg(target_os = "linux")]
+fn process_cpu_now() -> f64 {
+    #[repr(C)]
+    struct Timespec {
+        tv_sec: i64,
+        tv_nsec: i64,
+    }
+    unsafe extern "C" {
+        fn clock_gettime(clock: i32, tp: *mut Timespec) -> i32;
+    }
+    const CLOCK_PROCESS_CPUTIME_ID: i32 = 2;
+    let mut t = Timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `t` is a valid, writable `struct timespec` (two 64-bit fields on 64-bit Linux).
+    let rc = unsafe { clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &mut t) };
+    if rc == 0 {
+        t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+    } else {
+        f64::NAN
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn process_cpu_now() -> f64 {
+    f64::NAN
 }
 
 /// One measurement in this process, printed as a JSON line.
@@ -103,13 +137,16 @@ fn child(args: &[String]) {
             let lookahead_ms = stream.lookahead_ms();
             let mut frames = Vec::new();
             let mut per_frame_push = Vec::new();
+            let mut per_frame_cpu = Vec::new();
             let (start, start_cpu) = (Instant::now(), process_cpu_seconds());
             for piece in audio.chunks(chunk) {
-                let t = Instant::now();
+                let (t, cpu) = (Instant::now(), process_cpu_now());
                 let out = stream.push(piece).expect("push");
                 let dt = t.elapsed().as_secs_f64();
+                let d_cpu = process_cpu_now() - cpu;
                 if !out.is_empty() {
                     per_frame_push.push(dt);
+                    per_frame_cpu.push(d_cpu);
                 }
                 frames.extend(out);
             }
@@ -118,11 +155,15 @@ fn child(args: &[String]) {
             let total_cpu = process_cpu_seconds() - start_cpu;
             let offline = frames_of(model.animate(&audio, 0).expect("animate"));
             per_frame_push.sort_by(f64::total_cmp);
+            per_frame_cpu.sort_by(f64::total_cmp);
             let pick = |q: f64| per_frame_push[((per_frame_push.len() - 1) as f64 * q) as usize];
+            let pick_cpu = |q: f64| per_frame_cpu[((per_frame_cpu.len() - 1) as f64 * q) as usize];
             json!({
                 "seconds": total, "cpu_seconds": total_cpu, "frames": frames.len(),
                 "identical": frames == offline,
                 "lookahead_ms": lookahead_ms, "push_p50": pick(0.5), "push_p99": pick(0.99),
+                "push_cpu_p50": pick_cpu(0.5), "push_cpu_p99": pick_cpu(0.99),
+                "push_cpu_max": pick_cpu(1.0),
                 "push_max": pick(1.0),
             })
         }
@@ -252,6 +293,104 @@ fn filled(len: usize, seed: f32) -> Vec<f32> {
         .collect()
 }
 
+/// The Whisper encoder's products (`tiny.en`: d = 384, 4 blocks of four 384 → 384 projections,
+/// 384 → 1536 and 1536 → 384) on 1 and 2 rows, as a streamed frame runs them, with the weights in
+/// `f32` panels and in `f16` panels (the same values, so the same bits), in this process, one
+/// after the other: GFLOP/s, GB/s of packed weight read, and the ratio.
+fn whisper_panels(peak: f64) {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let halves = |len: usize, seed: f32| -> Vec<f16> {
+        filled(len, seed).into_iter().map(f16::from_f32).collect()
+    };
+    let layer = |k: usize, n: usize, seed: f32| {
+        let bias = Tensor::from_vec([n], filled(n, seed + 0.5)).unwrap();
+        let f16_layer = InvariantLinear::from_f16(n, k, &halves(n * k, seed), Some(&bias)).unwrap();
+        (f16_layer.widened(), f16_layer)
+    };
+    // GFLOP/s and GB/s of running `layers` on `m` rows each, in turn.
+    let time = |layers: &[&InvariantLinear], m: usize| -> (f64, f64) {
+        let inputs: Vec<Vec<f32>> = layers
+            .iter()
+            .map(|l| filled(m * l.in_features(), 0.1))
+            .collect();
+        let mut outs: Vec<Vec<f32>> = layers
+            .iter()
+            .map(|l| vec![0.0; m * l.out_features()])
+            .collect();
+        let flops: usize = layers
+            .iter()
+            .map(|l| 2 * m * l.in_features() * l.out_features())
+            .sum();
+        let bytes: usize = layers.iter().map(|l| l.weight_bytes()).sum();
+        let g = pool.install(|| {
+            rate(flops as f64, Duration::from_millis(300), || {
+                for ((l, x), out) in layers.iter().zip(&inputs).zip(outs.iter_mut()) {
+                    l.forward_into(x, out).unwrap();
+                }
+                std::hint::black_box(&outs);
+            })
+        });
+        (g, g / flops as f64 * bytes as f64)
+    };
+    let blocks: Vec<(InvariantLinear, InvariantLinear)> = (0..4)
+        .flat_map(|b| {
+            let seed = 10.0 * b as f32;
+            [
+                layer(384, 384, seed),
+                layer(384, 384, seed + 1.0),
+                layer(384, 384, seed + 2.0),
+                layer(384, 384, seed + 3.0),
+                layer(384, 1536, seed + 4.0),
+                layer(1536, 384, seed + 5.0),
+            ]
+        })
+        .collect();
+    let wide: Vec<&InvariantLinear> = blocks.iter().map(|(w, _)| w).collect();
+    let half: Vec<&InvariantLinear> = blocks.iter().map(|(_, h)| h).collect();
+    println!("\n## The Whisper encoder's products: f32 against f16 panels (1 thread)\n");
+    let mib = |layers: &[&InvariantLinear]| {
+        layers.iter().map(|l| l.weight_bytes()).sum::<usize>() as f64 / 1048576.0
+    };
+    println!(
+        "Same values in both (f16 weights; the f32 panels hold them widened), so the same bits. \
+         GB/s: bytes of packed weight read per second (each product reads its panels once). \
+         \"one layer\" repeats one product, whose weights stay in cache where they fit; \
+         \"encoder pass\" runs the 24 products of the 4 blocks in turn (f32 {:.1} MiB, f16 \
+         {:.1} MiB), as each streamed frame does.\n",
+        mib(&wide),
+        mib(&half),
+    );
+    println!(
+        "| rows × in → out | f32 GFLOP/s (GB/s) | f16 GFLOP/s (GB/s) | f16 speed-up | f16 share of peak |"
+    );
+    println!("|---|---|---|---|---|");
+    let shapes = [(384, 384), (384, 1536), (1536, 384)];
+    for m in [1, 2] {
+        for (i, &(k, n)) in shapes.iter().enumerate() {
+            let (wide, half) = layer(k, n, 0.3 + i as f32);
+            let (g32, b32) = time(&[&wide], m);
+            let (g16, b16) = time(&[&half], m);
+            println!(
+                "| {m} × {k} → {n}, one layer | {g32:.1} ({b32:.1}) | {g16:.1} ({b16:.1}) | {:.2}× | {:.0} % |",
+                g16 / g32,
+                100.0 * g16 / peak
+            );
+        }
+    }
+    for m in [1, 2] {
+        let (g32, b32) = time(&wide, m);
+        let (g16, b16) = time(&half, m);
+        println!(
+            "| {m} × encoder pass (24 layers) | {g32:.1} ({b32:.1}) | {g16:.1} ({b16:.1}) | {:.2}× | {:.0} % |",
+            g16 / g32,
+            100.0 * g16 / peak
+        );
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.iter().any(|a| a == "--child") {
@@ -347,6 +486,7 @@ fn main() {
         });
         println!("| {m} × {k} → {n} | {g:.1} | {:.0} % |", 100.0 * g / peak);
     }
+    whisper_panels(peak);
 
     println!("\n## Offline `animate`\n");
     println!(
@@ -439,9 +579,9 @@ fn main() {
 
     println!("\n## Streaming ({chunk_ms} ms chunks, {stream_seconds} s of audio)\n");
     println!(
-        "| threads | real time × (wall / CPU) | CPU µs per frame | push completing a frame (wall): median / p99 / max ms | look-ahead ms | equals animate |"
+        "| threads | real time × (wall / CPU) | CPU µs per frame | push completing a frame (wall): median / p99 / max ms | its CPU time: median / p99 / max ms | look-ahead ms | equals animate |"
     );
-    println!("|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|");
     let chunk = ((chunk_ms / 1000.0) * SAMPLE_RATE as f64).round().max(1.0) as usize;
     for &t in &threads {
         let threads_text = t.to_string();
@@ -467,13 +607,16 @@ fn main() {
         let ms = |k: &str| r[k].as_f64().unwrap() * 1000.0;
         let cpu = r["cpu_seconds"].as_f64().unwrap();
         println!(
-            "| {t} | {:.0} / {:.0} | {:.0} | {:.3} / {:.3} / {:.3} | {:.1} | {} |",
+            "| {t} | {:.0} / {:.0} | {:.0} | {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} | {:.1} | {} |",
             stream_seconds / r["seconds"].as_f64().unwrap(),
             stream_seconds / cpu,
             cpu * 1e6 / r["frames"].as_f64().unwrap(),
             ms("push_p50"),
             ms("push_p99"),
             ms("push_max"),
+            ms("push_cpu_p50"),
+            ms("push_cpu_p99"),
+            ms("push_cpu_max"),
             r["lookahead_ms"].as_f64().unwrap(),
             r["identical"]
         );

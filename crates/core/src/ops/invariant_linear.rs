@@ -11,7 +11,15 @@
 //! the last panel zero-padded to a multiple of [`LANES`]), so that a block of rows broadcasts one
 //! input at a time against contiguous weight vectors: no horizontal sums, and one weight load
 //! serves every row of the block.
+//!
+//! The panels hold `f32` or, for weights that are half-precision values (published that way, as
+//! Whisper's), `f16` ([`WeightStorage`], [`InvariantLinear::from_f16`]): the kernels widen each
+//! weight vector to `f32` as they load it (AVX-512F `vcvtph2ps`, F16C on AVX2, `f16::to_f32`
+//! otherwise). Widening is exact, so an `f16` layer gives the bits of the `f32` layer holding the
+//! same values, on every path, while products of few rows, which are bound by the bytes of weight
+//! they read, read half as many.
 
+use half::f16;
 use rayon::prelude::*;
 
 use crate::tensor::{ShapeError, Tensor};
@@ -28,6 +36,16 @@ const PARALLEL_MIN_MACS: usize = 1 << 18;
 /// Rows per task when a product is split over threads by rows.
 const PARALLEL_ROWS: usize = 16;
 
+/// How an [`InvariantLinear`] stores its packed weights.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WeightStorage {
+    /// `f32`, 4 bytes per weight.
+    F32,
+    /// IEEE half precision, 2 bytes per weight, widened exactly to `f32` in the kernels: the
+    /// products equal those of `f32` panels holding the same values, to the bit.
+    F16,
+}
+
 /// PyTorch's `nn.Linear` (`weight [out, in]`, optional `bias [out]`) packed for batch-invariant
 /// products (see the module documentation).
 #[derive(Clone, Debug)]
@@ -35,9 +53,35 @@ pub struct InvariantLinear {
     in_features: usize,
     out_features: usize,
     /// `[panel][in][width]` with `width = PANEL` except for the last panel.
-    packed: Vec<f32>,
+    packed: Packed,
     /// The bias zero-padded to the panels' columns (zeros without a bias).
     bias: Vec<f32>,
+}
+
+/// The packed panels in their storage type.
+#[derive(Clone, Debug)]
+enum Packed {
+    F32(Vec<f32>),
+    F16(Vec<f16>),
+}
+
+/// An element type of packed weights, widened exactly to `f32` before its multiply-add.
+trait Weight: Copy + Default + Send + Sync {
+    fn widen(self) -> f32;
+}
+
+impl Weight for f32 {
+    #[inline(always)]
+    fn widen(self) -> f32 {
+        self
+    }
+}
+
+impl Weight for f16 {
+    #[inline(always)]
+    fn widen(self) -> f32 {
+        self.to_f32()
+    }
 }
 
 /// The kernel family this CPU runs.
@@ -50,60 +94,149 @@ enum Isa {
     Portable,
 }
 
-fn detect_isa() -> Isa {
+/// The fastest kernel family this CPU runs for panels of `storage` (the AVX2 kernel of `f16`
+/// panels also needs F16C; AVX-512F has its own conversion).
+fn detect_isa(storage: WeightStorage) -> Isa {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
             return Isa::Avx512;
         }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        if std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
+            && (storage == WeightStorage::F32 || std::arch::is_x86_feature_detected!("f16c"))
         {
             return Isa::Avx2;
         }
     }
+    let _ = storage;
     Isa::Portable
 }
 
-impl InvariantLinear {
-    /// Packs `weight: [out, in]` and `bias: [out]`.
-    pub fn new(weight: &Tensor, bias: Option<&Tensor>) -> Result<Self, ShapeError> {
-        let (out_features, in_features) = weight.dims2("InvariantLinear::new")?;
-        if let Some(b) = bias
-            && b.len() != out_features
-        {
+/// The bias zero-padded to `padded` columns, checked against `out_features`.
+fn padded_bias(
+    out_features: usize,
+    padded: usize,
+    bias: Option<&Tensor>,
+    weight_shape: &[usize],
+    context: &'static str,
+) -> Result<Vec<f32>, ShapeError> {
+    let mut padded_bias = vec![0.0f32; padded];
+    if let Some(b) = bias {
+        if b.len() != out_features {
             return Err(ShapeError::new(
-                "InvariantLinear::new",
+                context,
                 format!(
-                    "bias has {} elements, weight {:?} has {out_features} outputs",
+                    "bias has {} elements, weight {weight_shape:?} has {out_features} outputs",
                     b.len(),
-                    weight.shape()
                 ),
             ));
         }
-        let padded = out_features.div_ceil(LANES) * LANES;
-        let mut packed = vec![0.0f32; padded * in_features];
-        let w = weight.data();
-        for (panel_start, panel) in panels(padded, in_features, &mut packed) {
-            let width = panel.len() / in_features.max(1);
-            for (p, dst) in panel.chunks_exact_mut(width.max(1)).enumerate() {
-                for (c, d) in dst.iter_mut().enumerate() {
-                    let o = panel_start + c;
-                    if o < out_features {
-                        *d = w[o * in_features + p];
-                    }
+        padded_bias[..out_features].copy_from_slice(b.data());
+    }
+    Ok(padded_bias)
+}
+
+/// `w: [out_features, in_features]` (row-major) in panels of `padded` columns.
+fn pack<T: Weight>(w: &[T], out_features: usize, in_features: usize, padded: usize) -> Vec<T> {
+    let mut packed = vec![T::default(); padded * in_features];
+    for (panel_start, panel) in panels(padded, in_features, &mut packed) {
+        let width = panel.len() / in_features.max(1);
+        for (p, dst) in panel.chunks_exact_mut(width.max(1)).enumerate() {
+            for (c, d) in dst.iter_mut().enumerate() {
+                let o = panel_start + c;
+                if o < out_features {
+                    *d = w[o * in_features + p];
                 }
             }
         }
-        let mut padded_bias = vec![0.0f32; padded];
-        if let Some(b) = bias {
-            padded_bias[..out_features].copy_from_slice(b.data());
-        }
+    }
+    packed
+}
+
+impl InvariantLinear {
+    /// Packs `weight: [out, in]` and `bias: [out]`, the weights as `f32`.
+    pub fn new(weight: &Tensor, bias: Option<&Tensor>) -> Result<Self, ShapeError> {
+        let (out_features, in_features) = weight.dims2("InvariantLinear::new")?;
+        let padded = out_features.div_ceil(LANES) * LANES;
+        let bias = padded_bias(
+            out_features,
+            padded,
+            bias,
+            weight.shape(),
+            "InvariantLinear::new",
+        )?;
         Ok(Self {
             in_features,
             out_features,
-            packed,
-            bias: padded_bias,
+            packed: Packed::F32(pack(weight.data(), out_features, in_features, padded)),
+            bias,
         })
+    }
+
+    /// Packs the half-precision `weight` (`out_features · in_features` values, PyTorch's
+    /// `[out, in]` layout, row after row) and `bias: [out]`, keeping the weights in `f16`
+    /// ([`WeightStorage::F16`]): the products equal, to the bit, those of [`new`](Self::new) on
+    /// the weights widened to `f32`.
+    pub fn from_f16(
+        out_features: usize,
+        in_features: usize,
+        weight: &[f16],
+        bias: Option<&Tensor>,
+    ) -> Result<Self, ShapeError> {
+        let shape = [out_features, in_features];
+        if out_features.checked_mul(in_features) != Some(weight.len()) {
+            return Err(ShapeError::new(
+                "InvariantLinear::from_f16",
+                format!("{} weights are not {shape:?}", weight.len()),
+            ));
+        }
+        let padded = out_features.div_ceil(LANES) * LANES;
+        let bias = padded_bias(
+            out_features,
+            padded,
+            bias,
+            &shape,
+            "InvariantLinear::from_f16",
+        )?;
+        Ok(Self {
+            in_features,
+            out_features,
+            packed: Packed::F16(pack(weight, out_features, in_features, padded)),
+            bias,
+        })
+    }
+
+    /// The same layer with its weights stored as `f32` (a copy if they already are): the same
+    /// products, twice the bytes of an `f16` layer.
+    pub fn widened(&self) -> Self {
+        let packed = match &self.packed {
+            Packed::F32(p) => Packed::F32(p.clone()),
+            Packed::F16(p) => Packed::F32(p.iter().map(|w| w.to_f32()).collect()),
+        };
+        Self {
+            in_features: self.in_features,
+            out_features: self.out_features,
+            packed,
+            bias: self.bias.clone(),
+        }
+    }
+
+    /// How the weights are stored.
+    pub fn storage(&self) -> WeightStorage {
+        match self.packed {
+            Packed::F32(_) => WeightStorage::F32,
+            Packed::F16(_) => WeightStorage::F16,
+        }
+    }
+
+    /// Bytes of the packed weights (padding columns included), which a product reads once per
+    /// block of rows.
+    pub fn weight_bytes(&self) -> usize {
+        match &self.packed {
+            Packed::F32(p) => std::mem::size_of_val(p.as_slice()),
+            Packed::F16(p) => std::mem::size_of_val(p.as_slice()),
+        }
     }
 
     /// Number of inputs per row.
@@ -158,7 +291,7 @@ impl InvariantLinear {
         if rows == 0 || n == 0 {
             return;
         }
-        let isa = detect_isa();
+        let isa = detect_isa(self.storage());
         let macs = rows * n * self.in_features;
         let chunk_rows = PARALLEL_ROWS;
         if rayon::current_num_threads() > 1 && macs >= PARALLEL_MIN_MACS && rows > chunk_rows {
@@ -223,42 +356,66 @@ impl InvariantLinear {
     }
 
     fn panel_rows_view(&self, isa: Isa, x: &[f32], rows: usize, start: usize, out: &mut OutView) {
+        match &self.packed {
+            Packed::F32(packed) => {
+                let job = self.job(packed, x, rows, start);
+                match isa {
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: `detect_isa` returned Avx512 only after detecting AVX-512F; `job`
+                    // checked the operands.
+                    Isa::Avx512 => unsafe { x86::panel_avx512(&job, rows, out) },
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: `detect_isa` returned Avx2 only after detecting AVX2 and FMA;
+                    // `job` checked the operands.
+                    Isa::Avx2 => unsafe { x86::panel_avx2(&job, rows, out) },
+                    Isa::Portable => panel_portable(&job, rows, out),
+                }
+            }
+            Packed::F16(packed) => {
+                let job = self.job(packed, x, rows, start);
+                match isa {
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: `detect_isa` returned Avx512 only after detecting AVX-512F (which
+                    // has the 16-lane conversion); `job` checked the operands.
+                    Isa::Avx512 => unsafe { x86::panel_avx512(&job, rows, out) },
+                    #[cfg(target_arch = "x86_64")]
+                    // SAFETY: `detect_isa` returned Avx2 for f16 panels only after detecting
+                    // AVX2, FMA and F16C; `job` checked the operands.
+                    Isa::Avx2 => unsafe { x86::panel_avx2_f16c(&job, rows, out) },
+                    Isa::Portable => panel_portable(&job, rows, out),
+                }
+            }
+        }
+    }
+
+    /// The operands of the panel starting at column `start` for `rows` rows of `x`, checked.
+    fn job<'a, W: Weight>(
+        &'a self,
+        packed: &'a [W],
+        x: &'a [f32],
+        rows: usize,
+        start: usize,
+    ) -> PanelJob<'a, W> {
         let k = self.in_features;
         let padded = self.bias.len();
         let panel_width = (padded - start).min(PANEL);
-        let panel = &self.packed[start * k..(start + panel_width) * k];
-        let bias = &self.bias[start..start + panel_width];
         let job = PanelJob {
             x,
             k,
-            panel,
+            panel: &packed[start * k..(start + panel_width) * k],
             panel_width,
-            bias,
+            bias: &self.bias[start..start + panel_width],
         };
         assert!(
             job.x.len() >= rows * k && job.panel.len() == k * panel_width,
             "InvariantLinear: operands too short"
         );
-        match isa {
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `detect_isa` returned Avx512 only after detecting AVX-512F; the operands
-            // were checked just above.
-            Isa::Avx512 => unsafe { x86::panel_avx512(&job, rows, out) },
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `detect_isa` returned Avx2 only after detecting AVX2 and FMA; the operands
-            // were checked just above.
-            Isa::Avx2 => unsafe { x86::panel_avx2(&job, rows, out) },
-            Isa::Portable => panel_portable(&job, rows, out),
-        }
+        job
     }
 }
 
 /// `(first column, panel)` for every panel of `padded` columns over `k` inputs.
-fn panels(
-    padded: usize,
-    k: usize,
-    packed: &mut [f32],
-) -> impl Iterator<Item = (usize, &mut [f32])> {
+fn panels<T>(padded: usize, k: usize, packed: &mut [T]) -> impl Iterator<Item = (usize, &mut [T])> {
     let mut rest = packed;
     (0..padded).step_by(PANEL).map(move |start| {
         let width = (padded - start).min(PANEL);
@@ -269,12 +426,12 @@ fn panels(
 }
 
 /// One panel's operands.
-struct PanelJob<'a> {
+struct PanelJob<'a, W> {
     /// Input rows of `k` values.
     x: &'a [f32],
     k: usize,
     /// `[k][panel_width]`.
-    panel: &'a [f32],
+    panel: &'a [W],
     panel_width: usize,
     /// `[panel_width]`.
     bias: &'a [f32],
@@ -302,7 +459,7 @@ impl OutView<'_> {
 }
 
 /// The definition, one `mul_add` chain per output (CPUs without the vector kernels).
-fn panel_portable(job: &PanelJob, rows: usize, out: &mut OutView) {
+fn panel_portable<W: Weight>(job: &PanelJob<W>, rows: usize, out: &mut OutView) {
     let (k, pw) = (job.k, job.panel_width);
     let mut acc = vec![0.0f32; pw];
     for r in 0..rows {
@@ -311,7 +468,7 @@ fn panel_portable(job: &PanelJob, rows: usize, out: &mut OutView) {
         for (p, &xp) in x.iter().enumerate() {
             let w = &job.panel[p * pw..(p + 1) * pw];
             for (a, &wc) in acc.iter_mut().zip(w) {
-                *a = xp.mul_add(wc, *a);
+                *a = xp.mul_add(wc.widen(), *a);
             }
         }
         out.store(r, 0, &acc);
@@ -320,11 +477,63 @@ fn panel_portable(job: &PanelJob, rows: usize, out: &mut OutView) {
 
 /// The AVX-512 and AVX2 kernels: blocks of `MR` rows × `NR` vectors of columns whose
 /// accumulators stay in registers, each lane a `fused multiply-add` chain over the inputs.
+///
+/// The kernels are generic over the panels' element type ([`Vector`]: how a vector of weights is
+/// loaded as `f32`); the AVX2 body is compiled into one entry point per element type, since
+/// `f16` panels need F16C besides AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 mod x86 {
     use std::arch::x86_64::*;
 
-    use super::{OutView, PanelJob};
+    use half::f16;
+
+    use super::{OutView, PanelJob, Weight};
+
+    /// Loading a vector of packed weights as `f32` lanes. The methods are inlined into the
+    /// kernels, whose target features (AVX-512F; AVX2, and F16C for `f16`) cover the
+    /// instructions they use.
+    pub(super) trait Vector: Weight {
+        /// 16 weights from `p`, widened to `f32`.
+        ///
+        /// # Safety
+        /// The CPU must support AVX-512F; 16 values must be readable at `p`.
+        unsafe fn load16(p: *const Self) -> __m512;
+
+        /// 8 weights from `p`, widened to `f32`.
+        ///
+        /// # Safety
+        /// The CPU must support AVX (and F16C for `f16`); 8 values must be readable at `p`.
+        unsafe fn load8(p: *const Self) -> __m256;
+    }
+
+    impl Vector for f32 {
+        #[inline(always)]
+        unsafe fn load16(p: *const f32) -> __m512 {
+            // SAFETY: the caller guarantees AVX-512F and 16 readable floats.
+            unsafe { _mm512_loadu_ps(p) }
+        }
+
+        #[inline(always)]
+        unsafe fn load8(p: *const f32) -> __m256 {
+            // SAFETY: the caller guarantees AVX and 8 readable floats.
+            unsafe { _mm256_loadu_ps(p) }
+        }
+    }
+
+    impl Vector for f16 {
+        #[inline(always)]
+        unsafe fn load16(p: *const f16) -> __m512 {
+            // SAFETY: the caller guarantees AVX-512F and 16 readable halves (32 bytes; `loadu`
+            // has no alignment requirement).
+            unsafe { _mm512_cvtph_ps(_mm256_loadu_si256(p.cast::<__m256i>())) }
+        }
+
+        #[inline(always)]
+        unsafe fn load8(p: *const f16) -> __m256 {
+            // SAFETY: the caller guarantees AVX and F16C and 8 readable halves (16 bytes).
+            unsafe { _mm256_cvtph_ps(_mm_loadu_si128(p.cast::<__m128i>())) }
+        }
+    }
 
     /// The panel with 16-lane vectors: 4 rows × 4 vectors, single rows up to 8 vectors.
     ///
@@ -332,18 +541,22 @@ mod x86 {
     /// The CPU must support AVX-512F; `job.x` must hold `rows · k` values and `job.panel`
     /// `k · panel_width`.
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn panel_avx512(job: &PanelJob, rows: usize, out: &mut OutView) {
+    pub(super) unsafe fn panel_avx512<W: Vector>(
+        job: &PanelJob<W>,
+        rows: usize,
+        out: &mut OutView,
+    ) {
         let pw = job.panel_width;
         let full = rows / 4 * 4;
         for r0 in (0..full).step_by(4) {
             let mut c0 = 0;
             while c0 + 64 <= pw {
                 // SAFETY: rows r0..r0+4 and columns c0..c0+64 lie inside the operands.
-                c0 += unsafe { block512::<4, 4>(job, r0, c0, out) };
+                c0 += unsafe { block512::<W, 4, 4>(job, r0, c0, out) };
             }
             while c0 < pw {
                 // SAFETY: as above, 16 columns.
-                c0 += unsafe { block512::<4, 1>(job, r0, c0, out) };
+                c0 += unsafe { block512::<W, 4, 1>(job, r0, c0, out) };
             }
         }
         for r in full..rows {
@@ -353,10 +566,10 @@ mod x86 {
             while c0 < pw {
                 // SAFETY (each call): row r and the block's columns lie inside the operands.
                 c0 += match (pw - c0) / 16 {
-                    8.. => unsafe { block512::<1, 8>(job, r, c0, out) },
-                    4..=7 => unsafe { block512::<1, 4>(job, r, c0, out) },
-                    2..=3 => unsafe { block512::<1, 2>(job, r, c0, out) },
-                    _ => unsafe { block512::<1, 1>(job, r, c0, out) },
+                    8.. => unsafe { block512::<W, 1, 8>(job, r, c0, out) },
+                    4..=7 => unsafe { block512::<W, 1, 4>(job, r, c0, out) },
+                    2..=3 => unsafe { block512::<W, 1, 2>(job, r, c0, out) },
+                    _ => unsafe { block512::<W, 1, 1>(job, r, c0, out) },
                 };
             }
         }
@@ -367,8 +580,8 @@ mod x86 {
     /// # Safety
     /// AVX-512F; rows `r0 .. r0 + MR` of `job.x` and panel columns `c0 .. c0 + 16·NR` exist.
     #[target_feature(enable = "avx512f")]
-    unsafe fn block512<const MR: usize, const NR: usize>(
-        job: &PanelJob,
+    unsafe fn block512<W: Vector, const MR: usize, const NR: usize>(
+        job: &PanelJob<W>,
         r0: usize,
         c0: usize,
         out: &mut OutView,
@@ -388,7 +601,7 @@ mod x86 {
             let wp = unsafe { panel.add(p * pw + c0) };
             let mut w = [_mm512_setzero_ps(); NR];
             for (j, wj) in w.iter_mut().enumerate() {
-                *wj = unsafe { _mm512_loadu_ps(wp.add(16 * j)) };
+                *wj = unsafe { W::load16(wp.add(16 * j)) };
             }
             for (r, row) in acc.iter_mut().enumerate() {
                 let b = _mm512_set1_ps(unsafe { *x.add((r0 + r) * k + p) });
@@ -408,19 +621,41 @@ mod x86 {
         16 * NR
     }
 
-    /// The panel with 8-lane vectors: 4 rows × 2 vectors, single rows up to 8 vectors.
+    /// The panel of `f32` weights with 8-lane vectors (see [`panel_avx2_body`]).
     ///
     /// # Safety
     /// The CPU must support AVX2 and FMA; operands as for [`panel_avx512`].
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn panel_avx2(job: &PanelJob, rows: usize, out: &mut OutView) {
+    pub(super) unsafe fn panel_avx2(job: &PanelJob<f32>, rows: usize, out: &mut OutView) {
+        // SAFETY: the caller's guarantees are the body's.
+        unsafe { panel_avx2_body(job, rows, out) }
+    }
+
+    /// The panel of `f16` weights with 8-lane vectors (see [`panel_avx2_body`]).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2, FMA and F16C; operands as for [`panel_avx512`].
+    #[target_feature(enable = "avx2,fma,f16c")]
+    pub(super) unsafe fn panel_avx2_f16c(job: &PanelJob<f16>, rows: usize, out: &mut OutView) {
+        // SAFETY: the caller's guarantees are the body's.
+        unsafe { panel_avx2_body(job, rows, out) }
+    }
+
+    /// The panel with 8-lane vectors: 4 rows × 2 vectors, single rows up to 8 vectors. Inlined
+    /// into the entry points above, which enable the target features.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA (and F16C for `f16`); operands as for
+    /// [`panel_avx512`].
+    #[inline(always)]
+    unsafe fn panel_avx2_body<W: Vector>(job: &PanelJob<W>, rows: usize, out: &mut OutView) {
         let pw = job.panel_width;
         let full = rows / 4 * 4;
         for r0 in (0..full).step_by(4) {
             let mut c0 = 0;
             while c0 < pw {
                 // SAFETY: rows r0..r0+4 and columns c0..c0+16 (panels are multiples of 16).
-                c0 += unsafe { block256::<4, 2>(job, r0, c0, out) };
+                c0 += unsafe { block256::<W, 4, 2>(job, r0, c0, out) };
             }
         }
         for r in full..rows {
@@ -429,21 +664,23 @@ mod x86 {
                 // SAFETY (each call): row r and the block's columns lie inside the operands
                 // (panels are multiples of 16 columns).
                 c0 += match (pw - c0) / 16 {
-                    4.. => unsafe { block256::<1, 8>(job, r, c0, out) },
-                    2..=3 => unsafe { block256::<1, 4>(job, r, c0, out) },
-                    _ => unsafe { block256::<1, 2>(job, r, c0, out) },
+                    4.. => unsafe { block256::<W, 1, 8>(job, r, c0, out) },
+                    2..=3 => unsafe { block256::<W, 1, 4>(job, r, c0, out) },
+                    _ => unsafe { block256::<W, 1, 2>(job, r, c0, out) },
                 };
             }
         }
     }
 
-    /// Rows `r0 .. r0 + MR`, panel columns `c0 .. c0 + 8·NR`; returns `8·NR`.
+    /// Rows `r0 .. r0 + MR`, panel columns `c0 .. c0 + 8·NR`; returns `8·NR`. Inlined into the
+    /// AVX2 entry points.
     ///
     /// # Safety
-    /// AVX2 and FMA; rows `r0 .. r0 + MR` of `job.x` and panel columns `c0 .. c0 + 8·NR` exist.
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn block256<const MR: usize, const NR: usize>(
-        job: &PanelJob,
+    /// AVX2 and FMA (and F16C for `f16`); rows `r0 .. r0 + MR` of `job.x` and panel columns
+    /// `c0 .. c0 + 8·NR` exist.
+    #[inline(always)]
+    unsafe fn block256<W: Vector, const MR: usize, const NR: usize>(
+        job: &PanelJob<W>,
         r0: usize,
         c0: usize,
         out: &mut OutView,
@@ -451,8 +688,9 @@ mod x86 {
         let (k, pw) = (job.k, job.panel_width);
         let x = job.x.as_ptr();
         let panel = job.panel.as_ptr();
-        // SAFETY (all pointer reads): as in `block512`, with 8-lane vectors.
-        let mut acc: [[__m256; NR]; MR] = [[_mm256_setzero_ps(); NR]; MR];
+        // SAFETY (all intrinsics and pointer reads): the caller guarantees the target features,
+        // and, as in `block512` with 8-lane vectors, the operands.
+        let mut acc: [[__m256; NR]; MR] = [[unsafe { _mm256_setzero_ps() }; NR]; MR];
         for row in acc.iter_mut() {
             for (j, v) in row.iter_mut().enumerate() {
                 *v = unsafe { _mm256_loadu_ps(job.bias.as_ptr().add(c0 + 8 * j)) };
@@ -460,14 +698,14 @@ mod x86 {
         }
         for p in 0..k {
             let wp = unsafe { panel.add(p * pw + c0) };
-            let mut w = [_mm256_setzero_ps(); NR];
+            let mut w = [unsafe { _mm256_setzero_ps() }; NR];
             for (j, wj) in w.iter_mut().enumerate() {
-                *wj = unsafe { _mm256_loadu_ps(wp.add(8 * j)) };
+                *wj = unsafe { W::load8(wp.add(8 * j)) };
             }
             for (r, row) in acc.iter_mut().enumerate() {
-                let b = _mm256_set1_ps(unsafe { *x.add((r0 + r) * k + p) });
+                let b = unsafe { _mm256_set1_ps(*x.add((r0 + r) * k + p)) };
                 for (v, &wj) in row.iter_mut().zip(&w) {
-                    *v = _mm256_fmadd_ps(b, wj, *v);
+                    *v = unsafe { _mm256_fmadd_ps(b, wj, *v) };
                 }
             }
         }
@@ -569,6 +807,163 @@ mod tests {
             lin.compute_serial(Isa::Avx2, &x, m, &mut avx2);
             assert_eq!(avx2, whole);
         }
+    }
+
+    /// A deterministic generator (64-bit LCG, the high bits).
+    struct Lcg(u64);
+
+    impl Lcg {
+        fn next(&mut self) -> u32 {
+            self.0 = self
+                .0
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (self.0 >> 32) as u32
+        }
+
+        fn below(&mut self, n: usize) -> usize {
+            self.next() as usize % n
+        }
+
+        /// A finite half of either sign below 16 in magnitude, zeros and subnormals included.
+        fn half(&mut self) -> f16 {
+            let (sign, exponent, mantissa) = (self.next() & 1, self.below(19), self.next() & 0x3ff);
+            f16::from_bits(((sign << 15) | ((exponent as u32) << 10) | mantissa) as u16)
+        }
+
+        /// An input in `[-2, 2)`, any `f32` bits there.
+        fn input(&mut self) -> f32 {
+            self.next() as f32 / 2f32.powi(32) * 4.0 - 2.0
+        }
+    }
+
+    /// Every kernel family this machine runs for panels of `storage`.
+    fn isas(storage: WeightStorage) -> Vec<Isa> {
+        #[allow(unused_mut)]
+        let mut isas = vec![Isa::Portable];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+                && (storage == WeightStorage::F32 || std::arch::is_x86_feature_detected!("f16c"))
+            {
+                isas.push(Isa::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                isas.push(Isa::Avx512);
+            }
+        }
+        let _ = storage;
+        isas
+    }
+
+    fn bits(values: &[f32]) -> Vec<u32> {
+        values.iter().map(|v| v.to_bits()).collect()
+    }
+
+    /// A layer of random halves in both storages (the `f32` one from the widened values), and
+    /// 16 random input rows.
+    fn pair(rng: &mut Lcg, k: usize, n: usize, bias: bool) -> (InvariantLinear, InvariantLinear) {
+        let halves: Vec<f16> = (0..n * k).map(|_| rng.half()).collect();
+        let b = Tensor::from_vec([n], (0..n).map(|_| rng.half().to_f32()).collect()).unwrap();
+        let b = bias.then_some(&b);
+        let wide = Tensor::from_vec([n, k], halves.iter().map(|h| h.to_f32()).collect()).unwrap();
+        let f32_layer = InvariantLinear::new(&wide, b).unwrap();
+        let f16_layer = InvariantLinear::from_f16(n, k, &halves, b).unwrap();
+        (f32_layer, f16_layer)
+    }
+
+    /// f16 panels against the f32 kernel on the widened weights, to the bit: random shapes (odd
+    /// sizes, one and several panels, the Whisper encoder's), 1..=16 rows, each kernel family
+    /// the machine has for either storage.
+    #[test]
+    fn f16_panels_give_the_bits_of_f32_panels_on_every_path() {
+        let mut rng = Lcg(0x05ee_df16);
+        // (k, n): Whisper tiny's projections and convolutions, then random ones.
+        let mut shapes = vec![
+            (384, 384),
+            (384, 1536),
+            (1536, 384),
+            (240, 384),
+            (1, 1),
+            (3, 17),
+        ];
+        shapes.extend((0..24).map(|_| (1 + rng.below(700), 1 + rng.below(300))));
+        for (case, &(k, n)) in shapes.iter().enumerate() {
+            let (f32_layer, f16_layer) = pair(&mut rng, k, n, case % 3 != 0);
+            assert_eq!(f16_layer.storage(), WeightStorage::F16);
+            assert_eq!(2 * f16_layer.weight_bytes(), f32_layer.weight_bytes());
+            let x: Vec<f32> = (0..16 * k).map(|_| rng.input()).collect();
+            let reference = bits(&f32_layer.forward(&x).unwrap());
+            for rows in 1..=16 {
+                let (xr, want) = (&x[..rows * k], &reference[..rows * n]);
+                for isa in isas(WeightStorage::F32) {
+                    let mut out = vec![0.0; rows * n];
+                    f32_layer.compute_serial(isa, xr, rows, &mut out);
+                    assert_eq!(bits(&out), want, "f32 {isa:?} {rows}x{k}x{n}");
+                }
+                for isa in isas(WeightStorage::F16) {
+                    let mut out = vec![0.0; rows * n];
+                    f16_layer.compute_serial(isa, xr, rows, &mut out);
+                    assert_eq!(bits(&out), want, "f16 {isa:?} {rows}x{k}x{n}");
+                }
+                assert_eq!(bits(&f16_layer.forward(xr).unwrap()), want);
+            }
+            // The widened copy is the f32 layer itself.
+            let widened = f16_layer.widened();
+            assert_eq!(widened.storage(), WeightStorage::F32);
+            assert_eq!(bits(&widened.forward(&x).unwrap()), reference);
+        }
+    }
+
+    /// f16 panels: a row's bits do not depend on its batch (rows alone, in any split) or the
+    /// thread count (both parallel splits: by rows past 16 rows, by panels below), and equal
+    /// the f32 panels'.
+    #[test]
+    fn f16_rows_do_not_depend_on_batch_or_threads() {
+        let mut rng = Lcg(7);
+        for (m, k, n) in [
+            (37, 384, 1536),
+            (16, 1536, 384),
+            (2, 384, 1536),
+            (41, 201, 300),
+        ] {
+            let (f32_layer, f16_layer) = pair(&mut rng, k, n, true);
+            let x: Vec<f32> = (0..m * k).map(|_| rng.input()).collect();
+            let whole = bits(&f32_layer.forward(&x).unwrap());
+            for split in [1, m / 3, m - 1] {
+                let mut parts = f16_layer.forward(&x[..split * k]).unwrap();
+                parts.extend(f16_layer.forward(&x[split * k..]).unwrap());
+                assert_eq!(bits(&parts), whole, "{m}x{k}x{n} split at {split}");
+            }
+            for (r, row) in x.chunks_exact(k).enumerate() {
+                let alone = f16_layer.forward(row).unwrap();
+                assert_eq!(bits(&alone), whole[r * n..(r + 1) * n], "row {r}");
+            }
+            for threads in [1, 2, 3] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let got = pool.install(|| f16_layer.forward(&x).unwrap());
+                assert_eq!(bits(&got), whole, "{m}x{k}x{n} on {threads} threads");
+                let mut into = vec![0.0; m * n];
+                pool.install(|| f16_layer.forward_into(&x, &mut into).unwrap());
+                assert_eq!(bits(&into), whole);
+            }
+        }
+    }
+
+    #[test]
+    fn f16_checks_shapes() {
+        let halves = vec![f16::ONE; 12];
+        assert!(InvariantLinear::from_f16(4, 3, &halves[..11], None).is_err());
+        assert!(InvariantLinear::from_f16(4, 3, &halves, Some(&Tensor::zeros([3]))).is_err());
+        let lin = InvariantLinear::from_f16(4, 3, &halves, None).unwrap();
+        assert_eq!((lin.in_features(), lin.out_features()), (3, 4));
+        assert_eq!(lin.forward(&[1.0; 3]).unwrap(), [3.0; 4]);
+        assert!(lin.forward(&[1.0; 7]).is_err());
+        assert_eq!(lin.forward(&[]).unwrap(), Vec::<f32>::new());
     }
 
     #[test]

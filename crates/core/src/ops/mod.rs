@@ -17,7 +17,10 @@ pub mod norm;
 pub use activation::{Activation, gelu_erf, gelu_tanh, softmax_last_dim};
 pub use attention::scaled_dot_product_attention;
 pub use conv::{Conv1d, PaddingMode, conv1d};
+/// The half-precision float of [`InvariantLinear::from_f16`] (the `half` crate's, re-exported so
+/// that callers need not depend on it).
+pub use half::f16;
 pub use interpolate::linear_interpolate_time;
-pub use invariant_linear::InvariantLinear;
+pub use invariant_linear::{InvariantLinear, WeightStorage};
 pub use matmul::{linear, matmul, matmul_transposed};
 pub use norm::{group_norm, instance_norm_time, layer_norm};

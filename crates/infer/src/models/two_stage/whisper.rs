@@ -416,25 +416,43 @@ struct Conv3 {
 }
 
 impl Conv3 {
-    /// `nn.Conv1d(c_in, c_out, 3)` under `w`: `weight [c_out, c_in, 3]`, `bias [c_out]`.
+    /// `nn.Conv1d(c_in, c_out, 3)` under `w`: `weight [c_out, c_in, 3]`, `bias [c_out]`; the
+    /// kernel in `f16` panels if the file stores it as `F16` (the same products, see
+    /// [`load_linear`]).
     fn load(w: &WeightsPrefix<'_>, c_in: usize, c_out: usize) -> Result<Self, ModelError> {
-        let weight = w.get("weight", &[c_out, c_in, 3])?;
+        let shape = [c_out, c_in, 3];
         let bias = w.get("bias", &[c_out])?;
-        let src = weight.data();
-        let mut laid = vec![0.0f32; c_out * 3 * c_in];
-        for o in 0..c_out {
-            for c in 0..c_in {
-                for k in 0..3 {
-                    laid[(o * 3 + k) * c_in + c] = src[(o * c_in + c) * 3 + k];
-                }
+        let linear = match w.get_f16("weight", &shape)? {
+            Some(half) => InvariantLinear::from_f16(
+                c_out,
+                3 * c_in,
+                &taps_first(&half, c_out, c_in),
+                Some(&bias),
+            )?,
+            None => {
+                let weight = w.get("weight", &shape)?;
+                let laid = taps_first(weight.data(), c_out, c_in);
+                InvariantLinear::new(&Tensor::from_vec([c_out, 3 * c_in], laid)?, Some(&bias))?
             }
-        }
-        let weight = Tensor::from_vec([c_out, 3 * c_in], laid)?;
+        };
         Ok(Self {
-            linear: InvariantLinear::new(&weight, Some(&bias))?,
+            linear,
             channels: c_in,
         })
     }
+}
+
+/// A kernel-3 convolution's weight `[c_out, c_in, 3]` laid out `[c_out, 3, c_in]`.
+fn taps_first<T: Copy + Default>(src: &[T], c_out: usize, c_in: usize) -> Vec<T> {
+    let mut laid = vec![T::default(); c_out * 3 * c_in];
+    for o in 0..c_out {
+        for c in 0..c_in {
+            for k in 0..3 {
+                laid[(o * 3 + k) * c_in + c] = src[(o * c_in + c) * 3 + k];
+            }
+        }
+    }
+    laid
 }
 
 /// Rows of a sequence from absolute index `first` on; rows before `first` are forgotten.
