@@ -3,7 +3,7 @@
 //! exists is complete and is skipped unless `--force`), with a progress bar or JSON events and
 //! a summary.
 
-use std::collections::HashMap;
+use std::collections::{BTreeSet, HashMap};
 use std::io::IsTerminal;
 use std::num::NonZeroUsize;
 use std::path::{Path, PathBuf};
@@ -14,6 +14,7 @@ use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use facetalk::Driver;
 use facetalk::export::write::OutputFormat;
+use facetalk_core::output::remove_stale_temporaries;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use serde_json::json;
@@ -155,6 +156,13 @@ pub fn run(args: &BatchArgs, options: &MotionOptions) -> Result<ExitCode> {
     let mut speech_files = Vec::new();
     find_speech(&args.input, Path::new(""), &output_dir, &mut speech_files)?;
     let items = plan(&speech_files, args, format, &animator);
+    // A run killed mid-write leaves its temporary files; those of runs still going stay.
+    let folders: BTreeSet<&Path> = items.iter().filter_map(|i| i.output.parent()).collect();
+    for folder in folders.into_iter().filter(|f| f.is_dir()) {
+        remove_stale_temporaries(folder).with_context(|| {
+            format!("{}: cannot remove stale temporary files", folder.display())
+        })?;
+    }
     let jobs = args
         .jobs
         .or_else(|| std::thread::available_parallelism().ok())

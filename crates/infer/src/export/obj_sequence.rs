@@ -53,7 +53,7 @@ pub fn write_obj_frames(
         _ => Path::new("."),
     };
     let staging = tempfile::Builder::new()
-        .prefix(".facetalk-frames-")
+        .prefix(&format!(".facetalk-frames-{}-", std::process::id()))
         .tempdir_in(parent)
         .map_err(|e| io(parent, e))?;
     let mut faces = String::new();
