@@ -76,6 +76,9 @@ class DataConfig:
     crop_frames: int | None = 120  # training crop (None: whole utterances)
     mel_context: int = 24  # mel frames of context kept on each side of a crop
     frontend: dict = field(default_factory=dict)  # FrontEndConfig fields
+    # arkit52 + seal_fraction: stage-2 loss weight 1 + closure_weight·seal on each frame (the
+    # sealed-lip frames of /p b m/ count more); 0: every frame alike (no "frame_weight" in batches)
+    closure_weight: float = 0.0
     needs_audio: bool = False  # keep raw samples (wav2vec2)
     needs_mel: bool = True
 
@@ -453,6 +456,8 @@ class MotionDataset(torch.utils.data.Dataset):
         if self.mapped_motion:
             frames = slice(start, start + length)
             item["motion"] = torch.from_numpy(self.corpus.load_motion(item["id"], frames=frames))
+        if self.cfg.closure_weight:
+            item["frame_weight"] = closure_weights(item["motion"], self.cfg)
         return item
 
     def crop(self, item: dict, start: int, length: int) -> dict:
@@ -473,6 +478,15 @@ class MotionDataset(torch.utils.data.Dataset):
         return out
 
 
+def closure_weights(motion: torch.Tensor, cfg: DataConfig) -> torch.Tensor:
+    """``[T]`` loss weights ``1 + closure_weight·seal`` (the seal fraction of ``encode_seal``, the
+    mouthClose column of an ``arkit52``/``seal_fraction`` corpus's motion)."""
+    if cfg.motion_space != "arkit52" or cfg.mouth_close != "seal_fraction":
+        raise ValueError("data.closure_weight needs motion_space arkit52 and mouth_close seal_fraction")
+    from .arkit import MOUTH_CLOSE
+    return 1.0 + cfg.closure_weight * motion[:, MOUTH_CLOSE].clamp(0.0, 1.0)
+
+
 def collate(items: list[dict]) -> dict:
     """Pads a list of items into a batch (zeros past each item's end)."""
     b = len(items)
@@ -486,6 +500,10 @@ def collate(items: list[dict]) -> dict:
     }
     for j, it in enumerate(items):
         batch["motion"][j, : lengths[j]] = it["motion"]
+    if "frame_weight" in items[0]:
+        batch["frame_weight"] = torch.zeros(b, t)
+        for j, it in enumerate(items):
+            batch["frame_weight"][j, : lengths[j]] = it["frame_weight"]
     offsets = {it.get("mel_offset", 0) for it in items}
     assert len(offsets) == 1, "items of one batch must share the mel offset"
     batch["mel_offset"] = offsets.pop()

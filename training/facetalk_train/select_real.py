@@ -7,7 +7,11 @@ part in the choice.
 
     python -m facetalk_train.select_real --run training/out/two_stage_whisper --out EXPORT_DIR \\
         --rig CORPUS/rig.npz [--regions assets/face/regions.json] [--data training/data/real_speech] \\
-        [--results training/results/selection.json]
+        [--results training/results/selection.json] [--selection-source "pocketsphinx tests"]
+
+``--selection-source`` (repeatable) narrows the selection split to some of its sources, for a
+model trained on the others (e.g. on the Asterisk prompts of Allison Smith); the test split stays
+the same.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import torch
 
 from .evaluate import Rig
 from .export import export_checkpoint
-from .validate_real import DEFAULT_DATA, REPO, validate
+from .validate_real import DEFAULT_DATA, REPO, SELECTION_SOURCES, validate
 
 CLASSES = ("bilabial_closure", "open_vowel_opening", "pause_rest")
 
@@ -46,13 +50,15 @@ def checkpoints(run: Path) -> list[tuple[str, Path]]:
     return found
 
 
-def select(run: Path, data: Path, rig: Rig, regions: dict) -> tuple[str, Path, dict]:
+def select(run: Path, data: Path, rig: Rig, regions: dict,
+           selection_sources=SELECTION_SOURCES) -> tuple[str, Path, dict]:
     """``(label, checkpoint, {label: selection-split overall})`` of the chosen checkpoint."""
     scores = {}
     with tempfile.TemporaryDirectory() as tmp:
         for label, path in checkpoints(run):
             exported = export_checkpoint(path, Path(tmp) / label)
-            r = validate({label: exported}, data, rig, regions, split="selection")
+            r = validate({label: exported}, data, rig, regions, split="selection",
+                         selection_sources=selection_sources)
             step = json.loads((exported / "model.json").read_text())["training"]["steps"]
             scores[label] = {"checkpoint": str(path), "step": step, **r["systems"][label]["overall"]}
             print(f"{label:12s} step {scores[label]['step']}: " + "  ".join(
@@ -70,12 +76,15 @@ def main(argv=None):
     p.add_argument("--data", type=Path, default=DEFAULT_DATA)
     p.add_argument("--results", type=Path, default=REPO / "training/results/selection.json")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--selection-source", action="append", metavar="SOURCE",
+                   help="choose on these selection sources only (repeat; default all)")
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
     try:
         regions = json.loads(a.regions.read_text())
         rig = Rig.load(a.rig)
-        label, path, scores = select(a.run, a.data, rig, regions)
+        sources = tuple(a.selection_source or SELECTION_SOURCES)
+        label, path, scores = select(a.run, a.data, rig, regions, sources)
         if a.out.exists():
             shutil.rmtree(a.out)
         export_checkpoint(path, a.out)
@@ -83,6 +92,7 @@ def main(argv=None):
     except (OSError, ValueError, KeyError) as e:
         raise SystemExit(f"select_real: {e}") from e
     result = {"run": str(a.run), "chosen": label, "rule": "max over checkpoints of the worst class on the selection split",
+              "selection_sources": list(sources),
               "selection": scores, "test": test["systems"][label], "settings": test["settings"]}
     a.results.parent.mkdir(parents=True, exist_ok=True)
     tmp = a.results.with_name(a.results.name + ".part")

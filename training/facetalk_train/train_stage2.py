@@ -8,6 +8,9 @@ direct regression) or ``voca_style`` (frame-wise one-stage). ``motion_dim`` and 
 filled in from the data. Writes ``<out_dir>/checkpoint.pt`` (``model``: the full state_dict, the
 frozen prior under ``prior.``), ``best.pt`` when validating (``train.val_every``; use
 ``train.val_split`` = a held-out-voice split for model selection) and ``log.jsonl``.
+
+``init_checkpoint`` (optional): a stage-2 checkpoint whose weights the model starts from (a
+fine-tune: same architecture and styles; optimiser, step and schedule start afresh).
 """
 
 from __future__ import annotations
@@ -38,6 +41,16 @@ def build(cfg: dict, corpus, prior_state: dict | None = None):
     return model
 
 
+def init_from(model, path, styles: list[str]) -> None:
+    """Loads a stage-2 checkpoint's weights into ``model`` (all keys must match; the styles too,
+    since their embedding rows are indexed by name order)."""
+    state = load_checkpoint(path)
+    theirs = list(state.get("styles") or [])
+    if theirs != list(styles):
+        raise ValueError(f"{path}: styles {theirs} differ from this corpus's {list(styles)}")
+    model.load_state_dict(state["model"], strict=True)
+
+
 def encoder_input(cfg: dict) -> str:
     enc = cfg.get("model", {}).get("encoder", {})
     return "audio" if enc.get("type") == "wav2vec2" else "mel"
@@ -60,6 +73,8 @@ def main(cfg: dict, resume: bool = False) -> Path:
             raise ValueError(f"{cfg['stage1_checkpoint']}: the prior was trained with data.mouth_close="
                              f"{theirs!r}, this run uses {ours!r}")
     model = build(cfg, corpus, prior_state)
+    if cfg.get("init_checkpoint") and not (resume and (out_dir / "checkpoint.pt").exists()):
+        init_from(model, cfg["init_checkpoint"], corpus.styles)
     extra = {"model_config": cfg["model"], "styles": corpus.styles, "data_hash": corpus.data_hash("train")}
     train_loop(model, cfg, corpus, train_set, ctx, out_dir, resume, extra_state=extra)
     ctx.close()

@@ -141,16 +141,31 @@ def summarise(records: list[dict]) -> dict:
             "pause_jaw_open": float(np.mean(jaws)) if jaws else None}
 
 
-def split_of(entry: dict) -> str:
-    """``selection`` or ``test`` (``SELECTION_SOURCES``)."""
-    return "selection" if entry["source"] in SELECTION_SOURCES else "test"
+def split_of(entry: dict, selection_sources=SELECTION_SOURCES) -> str:
+    """``selection`` or ``test`` (``SELECTION_SOURCES``). With a narrower ``selection_sources`` (a
+    subset of ``SELECTION_SOURCES``, e.g. when a model was trained on one of them), the recordings
+    of the other selection sources are ``excluded``: in neither split, so the test split never
+    changes."""
+    if entry["source"] not in SELECTION_SOURCES:
+        return "test"
+    return "selection" if entry["source"] in selection_sources else "excluded"
 
 
-def grouped(records: dict[str, dict], manifest: list[dict], by_file: bool) -> dict:
+def check_selection_sources(selection_sources) -> tuple[str, ...]:
+    """The sources as a tuple, each one of ``SELECTION_SOURCES`` (never a test source)."""
+    sources = tuple(selection_sources)
+    unknown = [s for s in sources if s not in SELECTION_SOURCES]
+    if unknown or not sources:
+        raise ValueError(f"selection sources must be some of {list(SELECTION_SOURCES)}, not {unknown or 'none'}")
+    return sources
+
+
+def grouped(records: dict[str, dict], manifest: list[dict], by_file: bool,
+            selection_sources=SELECTION_SOURCES) -> dict:
     """``overall``, ``by_split``, ``by_alignment`` (shipped / automatic), ``by_source`` and
     optionally ``by_file``."""
     out = {"overall": summarise(list(records.values()))}
-    manifest = [dict(e, split=split_of(e)) for e in manifest]
+    manifest = [dict(e, split=split_of(e, selection_sources)) for e in manifest]
     for key, field in (("by_split", "split"), ("by_alignment", "alignment"), ("by_source", "source")):
         groups = {}
         for entry in manifest:
@@ -176,16 +191,18 @@ def load_manifest(data: Path) -> list[dict]:
 
 def validate(systems: dict, data: Path, rig: Rig, regions: dict, style: str | None = None,
              by_file: bool = False, closure_mm: float = 1.0, open_mm: float = 6.0,
-             unit_to_mm: float = 1000.0, split: str = "all") -> dict:
+             unit_to_mm: float = 1000.0, split: str = "all", selection_sources=SELECTION_SOURCES) -> dict:
     """``systems``: name → exported directory or ``(model, config)``; ``split``: all recordings,
-    or the ``selection`` / ``test`` ones. Returns the results dict."""
+    or the ``selection`` / ``test`` ones (``selection_sources``: see ``split_of``). Returns the
+    results dict."""
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r} (one of {', '.join(SPLITS)})")
-    manifest = [e for e in load_manifest(data) if split == "all" or split_of(e) == split]
+    selection_sources = check_selection_sources(selection_sources)
+    manifest = [e for e in load_manifest(data) if split == "all" or split_of(e, selection_sources) == split]
     settings = {"closure_mm": closure_mm, "open_mm": open_mm, "tolerance_frames": TOLERANCE_FRAMES,
                 "open_vowels": [v.upper() for v in OPEN_VOWELS], "rest_gap_mm": REST_GAP_MM, "rest_jaw_open": REST_JAW,
                 "pause_min_s": PAUSE_MIN_S, "pause_skip_s": PAUSE_SKIP_S, "styles": {}, "split": split,
-                "selection_sources": list(SELECTION_SOURCES)}
+                "selection_sources": list(selection_sources)}
     results = {"settings": settings, "systems": {}}
     for name, system in systems.items():
         model, config = load_exported(system) if isinstance(system, (str, Path)) else system
@@ -197,7 +214,7 @@ def validate(systems: dict, data: Path, rig: Rig, regions: dict, style: str | No
             gap, jaw = lip_motion(motion, config, rig, regions, unit_to_mm)
             phones = read_phones(Path(data) / entry["phones"])
             records[entry["name"]] = measure(gap, jaw, phones, config["fps"], closure_mm, open_mm)
-        results["systems"][name] = grouped(records, manifest, by_file)
+        results["systems"][name] = grouped(records, manifest, by_file, selection_sources)
     return results
 
 
@@ -220,6 +237,9 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=1, help="torch threads (more are slower on a busy CPU)")
     p.add_argument("--split", choices=SPLITS, default="all",
                    help="all recordings, the checkpoint-selection sources, or the held-out test ones")
+    p.add_argument("--selection-source", action="append", metavar="SOURCE",
+                   help="narrow the selection split to these sources (repeat; default all of "
+                        f"{', '.join(SELECTION_SOURCES)}); the others are in neither split")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     a = p.parse_args(argv)
     systems = {}
@@ -233,7 +253,7 @@ def main(argv=None):
         regions = json.loads(a.regions.read_text())
         rig = Rig.load(a.rig)
         results = validate(systems, a.data, rig, regions, a.style, a.by_file, a.closure_mm, a.open_mm, a.unit_to_mm,
-                           a.split)
+                           a.split, a.selection_source or SELECTION_SOURCES)
     except (OSError, ValueError, KeyError) as e:
         raise SystemExit(f"validate_real: {e}") from e
     a.out.parent.mkdir(parents=True, exist_ok=True)

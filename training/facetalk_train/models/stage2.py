@@ -88,6 +88,8 @@ class Stage2Config:
 
 
 def masked_mse(pred, target, mask):
+    """Mean squared error over the last axis, averaged over the frames of ``mask`` (bool, or
+    float weights: a weighted mean)."""
     err = (pred - target).square().mean(-1)
     if mask is None:
         return err.mean()
@@ -215,6 +217,9 @@ class SpeechToMotion(nn.Module):
         elif self.cfg.feedback != "teacher":
             raise ValueError(f"unknown feedback {self.cfg.feedback!r}")
         feat, pred, idx = self.decode_teacher(a, prev, batch["style"])
+        weight = batch.get("frame_weight")  # optional [B, T] per-frame loss weights (data.closure_weight)
+        if weight is not None:
+            mask = weight.to(motion.dtype) if mask is None else mask.to(motion.dtype) * weight.to(motion.dtype)
         l_motion = masked_mse(pred, motion, mask)
         stats = {"motion_loss": l_motion}
         if feat is not None:
