@@ -22,9 +22,10 @@ fi
 version=$(sed -n 's/^version = "\(.*\)"/\1/p' Cargo.toml | head -1)
 packages="$root/target/package"
 # The assets crate must carry the files the library compiles in (through its links to assets/).
+listing=$(tar tzf "$packages/facetalk-assets-$version.crate")
 for member in face/default_head.glb face/regions.json face/ATTRIBUTION.md model/model.json \
               model/model.safetensors model/MODEL_CARD.md; do
-  tar tzf "$packages/facetalk-assets-$version.crate" | grep -qx "facetalk-assets-$version/$member" \
+  grep -qx "facetalk-assets-$version/$member" <<<"$listing" \
     || { echo "facetalk-assets is missing $member" >&2; exit 1; }
 done
 echo "facetalk-assets carries the default head and model ($(du -h "$packages/facetalk-assets-$version.crate" | cut -f1))"

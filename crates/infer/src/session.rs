@@ -25,6 +25,7 @@ self_cell!(
 
 /// One frame of a live session.
 #[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct LiveFrame {
     /// The frame's index from the start of the session.
     pub index: usize,
