@@ -12,14 +12,17 @@ root=$PWD
 verify=1
 [ "${1:-}" = "--no-verify" ] && verify=0
 
+version=$(sed -n 's/^version = "\(.*\)"/\1/p' Cargo.toml | head -1)
 echo "== cargo package --workspace"
 if [ $verify = 1 ]; then
+  # Cargo verifies each crate against the others' fresh tarballs, but reuses sources it unpacked
+  # from them in an earlier run of the same version: remove those, or it builds stale code.
+  rm -rf "${CARGO_HOME:-$HOME/.cargo}"/registry/src/-*/facetalk*-"$version"
   cargo package --workspace --locked --allow-dirty
 else
   cargo package --workspace --locked --allow-dirty --no-verify
 fi
 
-version=$(sed -n 's/^version = "\(.*\)"/\1/p' Cargo.toml | head -1)
 packages="$root/target/package"
 # The assets crate must carry the files the library compiles in (through its links to assets/).
 listing=$(tar tzf "$packages/facetalk-assets-$version.crate")
