@@ -15,15 +15,17 @@ verify=1
 version=$(sed -n 's/^version = "\(.*\)"/\1/p' Cargo.toml | head -1)
 echo "== cargo package --workspace"
 if [ $verify = 1 ]; then
-  # Cargo verifies each crate against the others' fresh tarballs, but reuses sources it unpacked
-  # from them in an earlier run of the same version: remove those, or it builds stale code.
-  rm -rf "${CARGO_HOME:-$HOME/.cargo}"/registry/src/-*/facetalk*-"$version"
-  cargo package --workspace --locked --allow-dirty
+  # Cargo verifies each crate against the others' fresh tarballs, but takes a registry crate of
+  # the same version for unchanged: sources it unpacked, and builds of them, from an earlier run
+  # would be reused. Remove those, and verify in a target folder of its own.
+  rm -rf "${CARGO_HOME:-$HOME/.cargo}"/registry/src/-*/facetalk*-"$version" target/package-verify
+  cargo package --workspace --locked --allow-dirty --target-dir target/package-verify
+  packages="$root/target/package-verify/package"
 else
   cargo package --workspace --locked --allow-dirty --no-verify
+  packages="$root/target/package"
 fi
 
-packages="$root/target/package"
 # The assets crate must carry the files the library compiles in (through its links to assets/).
 listing=$(tar tzf "$packages/facetalk-assets-$version.crate")
 for member in face/default_head.glb face/regions.json face/ATTRIBUTION.md model/model.json \
