@@ -183,6 +183,12 @@ impl Weights {
 
     /// The tensor `name` as `f32`, which must have exactly the shape `expected`.
     pub fn get(&self, name: &str, expected: &[usize]) -> Result<Tensor, WeightsError> {
+        self.check_shape(name, expected)?;
+        self.get_any_shape(name)
+    }
+
+    /// Fails unless the tensor `name` exists with exactly the shape `expected`.
+    fn check_shape(&self, name: &str, expected: &[usize]) -> Result<(), WeightsError> {
         let found = self.shape_of(name)?;
         if found != expected {
             return Err(WeightsError::Shape {
@@ -192,7 +198,7 @@ impl Weights {
                 found,
             });
         }
-        self.get_any_shape(name)
+        Ok(())
     }
 
     /// The tensor `name` as `f32`, whatever its shape.
@@ -245,15 +251,7 @@ impl Weights {
         name: &str,
         expected: &[usize],
     ) -> Result<Option<Vec<half::f16>>, WeightsError> {
-        let found = self.shape_of(name)?;
-        if found != expected {
-            return Err(WeightsError::Shape {
-                path: self.path.clone(),
-                name: name.to_string(),
-                expected: expected.to_vec(),
-                found,
-            });
-        }
+        self.check_shape(name, expected)?;
         let info = self.metadata.info(name).ok_or_else(|| self.missing(name))?;
         if info.dtype != Dtype::F16 {
             return Ok(None);
