@@ -12,7 +12,7 @@ use crate::Error;
 use crate::models::StyleSelection;
 use crate::models::two_stage::MotionStream;
 use crate::resample::Resampler;
-use crate::speech_model::SpeechModel;
+use crate::speech_model::{SpeechModel, own_style_index};
 
 self_cell!(
     /// The model and a stream borrowing it, kept together so the session owns both.
@@ -90,11 +90,7 @@ impl SpeechSession {
                 )
             })?
             .into();
-        let &StyleSelection::Subject(style) = style else {
-            return Err(Error::Style(
-                "a style mix applies to converted CodeTalker/FaceFormer models only".into(),
-            ));
-        };
+        let style = own_style_index(style)?;
         let fps = model.fps();
         let resampler = Resampler::new(sample_rate)?;
         let stream = OwnedStream::try_new(model, |model| {

@@ -183,9 +183,7 @@ impl SpeechModel {
     /// W)·style(B)`): converted CodeTalker/FaceFormer models only.
     pub fn style_mix(&self, mix: &str) -> Result<StyleSelection, Error> {
         if matches!(self, Self::TwoStage(_)) {
-            return Err(Error::Style(
-                "a style mix applies to converted CodeTalker/FaceFormer models only".into(),
-            ));
+            return Err(mix_unsupported());
         }
         let parts: Vec<&str> = mix.split(':').collect();
         let [a, b, w] = parts[..] else {
@@ -248,11 +246,7 @@ impl SpeechModel {
         };
         match self {
             Self::TwoStage(model) => {
-                let StyleSelection::Subject(index) = *style else {
-                    return Err(Error::Style(
-                        "a style mix applies to converted CodeTalker/FaceFormer models only".into(),
-                    ));
-                };
+                let index = own_style_index(style)?;
                 Ok(
                     match model.animate_with_progress(samples, index, on_progress)? {
                         Animation::Blendshapes(motion) => Prediction::Blendshapes(motion),
@@ -315,6 +309,19 @@ impl SpeechModel {
             ),
         }
     }
+}
+
+/// The style index of a selection for facetalk's own models, which have no style mixes.
+pub(crate) fn own_style_index(style: &StyleSelection) -> Result<usize, Error> {
+    match *style {
+        StyleSelection::Subject(index) => Ok(index),
+        StyleSelection::Mix { .. } => Err(mix_unsupported()),
+    }
+}
+
+/// A style mix asked of a model that has none.
+fn mix_unsupported() -> Error {
+    Error::Style("a style mix applies to converted CodeTalker/FaceFormer models only".into())
 }
 
 impl From<TwoStageModel> for SpeechModel {

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use facetalk::audio::load_audio_16k;
 use facetalk::export::write::{OutputFormat, Target, write_prediction};
 use facetalk::intensity::Intensity;
@@ -49,16 +49,11 @@ pub fn animate(job: &Job<'_>, driver: &Driver, finish: &Finish) -> Result<Writte
         .speech
         .zip(audio.as_ref())
         .map(|(path, audio)| Speech { path, audio });
+    // `main` and `batch` give each driver its input; the library names what is missing.
     let phones = match (driver, job.phones) {
         (Driver::Phones(_), Some(path)) => Some(PhoneTimings::load(path)?),
-        (Driver::Phones(_), None) => {
-            bail!("phone-driven animation needs phone timings (--phones TIMINGS.tsv)")
-        }
         _ => None,
     };
-    if driver.needs_audio() && speech.is_none() {
-        bail!("--model needs the SPEECH to animate");
-    }
     let animated = driver.animate(speech, phones.as_ref(), &mut |_, _| {});
     // The animator's errors name the timing file already; a model's name the speech here.
     let mut prediction = match speech {
