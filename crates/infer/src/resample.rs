@@ -13,13 +13,20 @@ use crate::audio::MODEL_SAMPLE_RATE;
 /// Input frames per resampler call.
 const CHUNK: usize = 1024;
 
+/// The lowest input sample rate accepted, in Hz. Below it a rate with no common factor with
+/// 16 kHz would need FFTs of millions of points.
+pub const MIN_RATE: u32 = 1_000;
+
+/// The highest input sample rate accepted, in Hz (four times 192 kHz studio audio).
+pub const MAX_RATE: u32 = 768_000;
+
 /// The resampler could not be built or run.
 #[derive(Clone, Debug, PartialEq, Eq, Error)]
 #[non_exhaustive]
 pub enum ResampleError {
-    /// A sample rate of 0 Hz.
-    #[error("the sample rate is 0")]
-    ZeroRate,
+    /// A sample rate outside [`MIN_RATE`]..=[`MAX_RATE`].
+    #[error("the sample rate {0} Hz is outside {MIN_RATE} to {MAX_RATE} Hz")]
+    UnsupportedRate(u32),
     /// `rubato` refused the rates or a buffer.
     #[error("the resampler failed: {0}")]
     Rubato(String),
@@ -53,10 +60,11 @@ impl std::fmt::Debug for Resampler {
 }
 
 impl Resampler {
-    /// A resampler from `input_rate` Hz to 16 kHz (a pass-through at 16 kHz).
+    /// A resampler from `input_rate` Hz ([`MIN_RATE`] to [`MAX_RATE`]) to 16 kHz (a
+    /// pass-through at 16 kHz).
     pub fn new(input_rate: u32) -> Result<Self, ResampleError> {
-        if input_rate == 0 {
-            return Err(ResampleError::ZeroRate);
+        if !(MIN_RATE..=MAX_RATE).contains(&input_rate) {
+            return Err(ResampleError::UnsupportedRate(input_rate));
         }
         let resampler = if input_rate == MODEL_SAMPLE_RATE {
             None
@@ -185,12 +193,14 @@ impl Resampler {
         if !rest.is_empty() {
             self.process(&rest, Some(rest.len()))?;
         }
-        // The resampler's delay still holds output: pump silence through until it is out.
-        let mut guard = 0;
+        // The resampler's delay still holds output: pump silence through until it is out. Its
+        // FFT spans at most a second of input (plus a chunk), so two seconds always suffice.
+        let most_chunks = 2 * self.input_rate as usize / CHUNK + 2;
+        let mut pumped = 0;
         while taken + self.output.len() < expected {
             self.process(&[], Some(0))?;
-            guard += 1;
-            if guard > 64 {
+            pumped += 1;
+            if pumped > most_chunks {
                 return Err(ResampleError::Rubato("the resampler did not flush".into()));
             }
         }
@@ -266,7 +276,15 @@ mod tests {
 
     #[test]
     fn bad_rates_and_late_pushes_are_refused() {
-        assert_eq!(Resampler::new(0).unwrap_err(), ResampleError::ZeroRate);
+        for rate in [0, 7, MIN_RATE - 1, MAX_RATE + 1, u32::MAX] {
+            assert_eq!(
+                Resampler::new(rate).unwrap_err(),
+                ResampleError::UnsupportedRate(rate)
+            );
+        }
+        for rate in [MIN_RATE, 8_000, 44_100, 192_000, 767_999, MAX_RATE] {
+            assert!(Resampler::new(rate).is_ok(), "{rate} Hz");
+        }
         let mut r = Resampler::new(8_000).unwrap();
         r.finish().unwrap();
         assert_eq!(r.push([0.0]).unwrap_err(), ResampleError::Finished);

@@ -1,13 +1,14 @@
 //! Audio files decoded by `symphonia` (feature `decode`).
 
 use std::fs::File;
+use std::io::{Cursor, Read, Seek, SeekFrom};
 use std::path::Path;
 
 use symphonia::core::codecs::audio::AudioDecoderOptions;
 use symphonia::core::errors::Error as SymphoniaError;
 use symphonia::core::formats::probe::Hint;
 use symphonia::core::formats::{FormatOptions, TrackType};
-use symphonia::core::io::MediaSourceStream;
+use symphonia::core::io::{MediaSource, MediaSourceStream};
 use symphonia::core::meta::MetadataOptions;
 
 use super::{Audio, AudioError, MODEL_SAMPLE_RATE};
@@ -17,12 +18,92 @@ use crate::resample::Resampler;
 /// which caps the length a header may claim.
 const MAX_FRAMES_PER_BYTE: u64 = 8;
 
-/// Decodes an audio file to mono at [`MODEL_SAMPLE_RATE`] (channels averaged).
+/// Decodes an audio file to mono at [`MODEL_SAMPLE_RATE`]: channels averaged, float samples
+/// beyond ±1 clipped; a NaN or infinite sample is an error ([`AudioError::NotFinite`]), as is a
+/// sample rate outside 1 to 768 kHz.
 pub fn load_audio_16k(path: &Path) -> Result<Audio, AudioError> {
-    let file = File::open(path).map_err(|source| AudioError::Io {
+    let io_error = |cause| AudioError::Io {
         path: path.to_path_buf(),
-        cause: source,
-    })?;
+        cause,
+    };
+    let mut file = File::open(path).map_err(io_error)?;
+    let stream_len = file.metadata().map_or(0, |m| m.len());
+    let mut head = Vec::new();
+    (&mut file)
+        .take(HEAD_BYTES as u64)
+        .read_to_end(&mut head)
+        .map_err(io_error)?;
+    file.seek(SeekFrom::Start(0)).map_err(io_error)?;
+    check_wav_head(&head, path)?;
+    decode(Box::new(file), stream_len, path)
+}
+
+/// Decodes the bytes of an audio file (read from an archive or an asset pack, say) to mono at
+/// [`MODEL_SAMPLE_RATE`], as [`load_audio_16k`]; `path` names them in errors, and its extension,
+/// if any, hints the format.
+pub fn decode_audio_16k(bytes: Vec<u8>, path: &Path) -> Result<Audio, AudioError> {
+    check_wav_head(&bytes[..bytes.len().min(HEAD_BYTES)], path)?;
+    let stream_len = bytes.len() as u64;
+    decode(Box::new(Cursor::new(bytes)), stream_len, path)
+}
+
+/// How much of the start of a file [`check_wav_head`] looks at: symphonia's probe looks for a
+/// format's marker in the first MiB, and a WAV header follows its marker.
+const HEAD_BYTES: usize = (1 << 20) + 4096;
+
+/// Refuses a WAVE_FORMAT_EXTENSIBLE header whose channel mask symphonia 0.6 would "correct" by
+/// shifting past 32 bits (`fix_wave_channel_mask`: a panic where overflow checks are on, a wrong
+/// mask where not): a mask with too few speakers for 31 or more channels, or for any missing
+/// speakers when its highest bit is set. Every RIFF/WAVE header in `head` is looked at (the probe
+/// skips leading junk); other files, and `fmt ` chunks not within `head`, are left to symphonia.
+fn check_wav_head(head: &[u8], path: &Path) -> Result<(), AudioError> {
+    let starts = head
+        .windows(12)
+        .enumerate()
+        .filter_map(|(at, w)| (w.starts_with(b"RIFF") && w.ends_with(b"WAVE")).then_some(at));
+    for start in starts {
+        if let Some((mask, channels)) = extensible_format(&head[start..]) {
+            let missing = i64::from(channels) - i64::from(mask.count_ones());
+            if missing >= 31 || (missing > 0 && mask >> 31 == 1) {
+                return Err(AudioError::Unsupported {
+                    path: path.to_path_buf(),
+                    detail: format!(
+                        "the channel mask {mask:#010x} cannot describe {channels} channels"
+                    ),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The channel mask and channel count of a RIFF/WAVE file's `fmt ` chunk, if it is within
+/// `riff` and WAVE_FORMAT_EXTENSIBLE.
+fn extensible_format(riff: &[u8]) -> Option<(u32, u16)> {
+    const EXTENSIBLE: u16 = 0xFFFE;
+    let u16_at = |at: usize| {
+        riff.get(at..at + 2)
+            .map(|b| u16::from_le_bytes([b[0], b[1]]))
+    };
+    let u32_at = |at: usize| {
+        riff.get(at..at + 4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    };
+    let mut at = 12;
+    while let (Some(id), Some(len)) = (riff.get(at..at + 4), u32_at(at + 4)) {
+        let body = at + 8;
+        if id == b"fmt " {
+            let (tag, channels, mask) = (u16_at(body)?, u16_at(body + 2)?, u32_at(body + 20)?);
+            return (tag == EXTENSIBLE).then_some((mask, channels));
+        }
+        // Chunks are padded to an even length.
+        at = body.checked_add(len as usize + len as usize % 2)?;
+    }
+    None
+}
+
+/// Decodes `source` (`stream_len` bytes long), named `path` in errors.
+fn decode(source: Box<dyn MediaSource>, stream_len: u64, path: &Path) -> Result<Audio, AudioError> {
     let unsupported = |detail: String| AudioError::Unsupported {
         path: path.to_path_buf(),
         detail,
@@ -35,8 +116,7 @@ pub fn load_audio_16k(path: &Path) -> Result<Audio, AudioError> {
     if let Some(ext) = path.extension().and_then(|e| e.to_str()) {
         hint.with_extension(ext);
     }
-    let stream_len = file.metadata().map_or(0, |m| m.len());
-    let stream = MediaSourceStream::new(Box::new(file), Default::default());
+    let stream = MediaSourceStream::new(source, Default::default());
     let mut format = symphonia::default::get_probe()
         .probe(
             &hint,
@@ -67,6 +147,7 @@ pub fn load_audio_16k(path: &Path) -> Result<Audio, AudioError> {
 
     let mut mono: Option<Resampler> = None;
     let mut interleaved: Vec<f32> = Vec::new();
+    let mut decoded_frames = 0u64;
     loop {
         let packet = match format.next_packet() {
             Ok(Some(packet)) => packet,
@@ -89,11 +170,18 @@ pub fn load_audio_16k(path: &Path) -> Result<Audio, AudioError> {
         let rate = buffer.spec().rate();
         let channels = buffer.spec().channels().count().max(1);
         buffer.copy_to_vec_interleaved(&mut interleaved);
+        if let Some(i) = interleaved.iter().position(|s| !s.is_finite()) {
+            let frame = decoded_frames + (i / channels) as u64;
+            return Err(AudioError::NotFinite {
+                path: path.to_path_buf(),
+                at_secs: frame as f64 / f64::from(rate),
+            });
+        }
+        decoded_frames += (interleaved.len() / channels) as u64;
         let resampler = match &mut mono {
             Some(r) => r,
             None => {
-                let mut resampler =
-                    Resampler::new(rate).map_err(|e| decode_error(e.to_string()))?;
+                let mut resampler = Resampler::new(rate).map_err(|e| unsupported(e.to_string()))?;
                 if let Some(frames) = declared_frames {
                     resampler.reserve_for(frames);
                 }
@@ -107,7 +195,11 @@ pub fn load_audio_16k(path: &Path) -> Result<Audio, AudioError> {
             .push(
                 interleaved
                     .chunks_exact(channels)
-                    .map(|frame| frame.iter().sum::<f32>() / channels as f32),
+                    // Float samples beyond ±1 are clipped, as a conversion to 16 bits would.
+                    .map(|frame| {
+                        let sum = frame.iter().map(|s| s.clamp(-1.0, 1.0)).sum::<f32>();
+                        sum / channels as f32
+                    }),
             )
             .map_err(|e| decode_error(e.to_string()))?;
     }

@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use thiserror::Error;
 
 #[cfg(feature = "decode")]
-pub use decode::load_audio_16k;
+pub use decode::{decode_audio_16k, load_audio_16k};
 
 /// The sample rate every model in facetalk consumes.
 pub const MODEL_SAMPLE_RATE: u32 = 16_000;
@@ -43,6 +43,14 @@ pub enum AudioError {
         path: PathBuf,
         /// What went wrong.
         detail: String,
+    },
+    /// A float sample is NaN or infinite (a damaged float WAV).
+    #[error("{}: the audio has a NaN or infinite sample at {at_secs:.3} s", path.display())]
+    NotFinite {
+        /// The file.
+        path: PathBuf,
+        /// Where the first such sample is, in seconds from the start.
+        at_secs: f64,
     },
     /// The file holds no samples.
     #[error("{}: the audio is empty", path.display())]
