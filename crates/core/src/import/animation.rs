@@ -3,12 +3,19 @@
 
 use std::path::Path;
 
+use gltf::accessor::DataType::{F32, I8, I16, U8, U16};
+use gltf::accessor::Dimensions::Scalar;
+
 use super::ImportError;
-use super::gltf::{load_buffers, target_names};
+use super::gltf::{check_accessor, load_buffers, open_gltf, target_names};
 use crate::motion::Motion;
 
 /// Frame rate used when a file's keyframes are not evenly spaced.
 pub const RESAMPLE_FPS: f32 = 30.0;
+
+/// The most weights (frames × targets) an imported animation may hold: 256 MB, eleven hours of
+/// the 52 ARKit targets at 30 fps. Longer animations are refused rather than allocated.
+pub const MAX_ANIMATION_WEIGHTS: usize = 1 << 26;
 
 /// One `weights` channel: keyframe times and, per keyframe, a weight per target of the mesh.
 struct WeightsChannel {
@@ -50,10 +57,7 @@ impl WeightsChannel {
 /// rate; others are resampled at [`RESAMPLE_FPS`]. `CUBICSPLINE` channels use their keyframe
 /// values (tangents are ignored).
 pub fn parse_gltf_animation(bytes: &[u8], path: &Path) -> Result<Option<Motion>, ImportError> {
-    let document = gltf::Gltf::from_slice(bytes).map_err(|source| ImportError::Gltf {
-        path: path.to_path_buf(),
-        cause: source,
-    })?;
+    let document = open_gltf(bytes, path)?;
     let buffers = load_buffers(&document, path)?;
     for animation in document.animations() {
         let mut channels = Vec::new();
@@ -79,6 +83,15 @@ pub fn parse_gltf_animation(bytes: &[u8], path: &Path) -> Result<Option<Motion>,
                     *name = format!("target_{i}");
                 }
             }
+            let sampler = channel.sampler();
+            check_accessor(&sampler.input(), &[Scalar], &[F32], "keyframe times", path)?;
+            check_accessor(
+                &sampler.output(),
+                &[Scalar],
+                &[I8, U8, I16, U16, F32],
+                "morph target weights",
+                path,
+            )?;
             let reader = channel.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
             let times: Vec<f32> = reader
                 .read_inputs()
@@ -144,7 +157,6 @@ fn to_motion(channels: &[WeightsChannel], path: &Path) -> Result<Motion, ImportE
         .iter()
         .filter_map(|c| c.times.last().copied())
         .fold(0.0f32, f32::max);
-    let frame_count = (end * fps).round() as usize + 1;
     let mut names: Vec<String> = Vec::new();
     // For each output name: the channel and the target index within it.
     let mut sources: Vec<(usize, usize)> = Vec::new();
@@ -156,6 +168,17 @@ fn to_motion(channels: &[WeightsChannel], path: &Path) -> Result<Motion, ImportE
             }
         }
     }
+    let frames = f64::from(end) * f64::from(fps) + 1.0;
+    if frames * names.len() as f64 > MAX_ANIMATION_WEIGHTS as f64 {
+        return Err(ImportError::invalid(
+            path,
+            format!(
+                "the animation is too long: {frames:.0} frames of {} targets ({end} s at {fps} fps); at most {MAX_ANIMATION_WEIGHTS} weights are read",
+                names.len()
+            ),
+        ));
+    }
+    let frame_count = (end * fps).round() as usize + 1;
     let frames = (0..frame_count)
         .map(|k| {
             let t = k as f32 / fps;

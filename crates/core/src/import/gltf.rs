@@ -27,10 +27,7 @@ pub fn load_gltf_rig(path: impl AsRef<Path>) -> Result<MorphRig, ImportError> {
 
 /// Parses glTF/GLB bytes as a morph rig; `path` names the file in errors and anchors relative URIs.
 pub fn parse_gltf_rig(bytes: &[u8], path: &Path) -> Result<MorphRig, ImportError> {
-    let document = gltf::Gltf::from_slice(bytes).map_err(|source| ImportError::Gltf {
-        path: path.to_path_buf(),
-        cause: source,
-    })?;
+    let document = open_gltf(bytes, path)?;
     let buffers = load_buffers(&document, path)?;
     let instances = mesh_instances(&document);
     if instances.is_empty() {
@@ -55,6 +52,56 @@ pub fn parse_gltf_rig(bytes: &[u8], path: &Path) -> Result<MorphRig, ImportError
         }
     }
     builder.finish(path)
+}
+
+/// Parses glTF JSON or GLB bytes; `path` names them in errors.
+pub fn open_gltf(bytes: &[u8], path: &Path) -> Result<gltf::Gltf, ImportError> {
+    // A GLB header that declares less than its own 12 bytes makes gltf 1.4 subtract past zero
+    // (a panic where overflow checks are on), so it is refused here first.
+    if let Some(header) = bytes.get(..12).filter(|h| h.starts_with(b"glTF")) {
+        let length = u32::from_le_bytes([header[8], header[9], header[10], header[11]]);
+        if length < 12 {
+            return Err(ImportError::invalid(
+                path,
+                format!("the GLB header declares {length} bytes, less than the header itself"),
+            ));
+        }
+    }
+    check_position_accessors(bytes, path)?;
+    gltf::Gltf::from_slice(bytes).map_err(|source| ImportError::Gltf {
+        path: path.to_path_buf(),
+        cause: source,
+    })
+}
+
+/// Refuses a primitive whose POSITION names an accessor that does not exist: gltf-json 1.4's
+/// validation indexes the accessors with it unchecked (a panic). Anything else is left to gltf.
+fn check_position_accessors(bytes: &[u8], path: &Path) -> Result<(), ImportError> {
+    let json = match gltf::binary::Glb::from_slice(bytes) {
+        Ok(glb) => glb.json,
+        Err(_) => std::borrow::Cow::Borrowed(bytes),
+    };
+    let Ok(root) = serde_json::from_slice::<serde_json::Value>(&json) else {
+        return Ok(());
+    };
+    let accessors = root["accessors"].as_array().map_or(0, Vec::len);
+    let meshes = root["meshes"].as_array().into_iter().flatten();
+    for (m, mesh) in meshes.enumerate() {
+        let primitives = mesh["primitives"].as_array().into_iter().flatten();
+        for (p, primitive) in primitives.enumerate() {
+            if let Some(index) = primitive["attributes"]["POSITION"].as_u64()
+                && index >= accessors as u64
+            {
+                return Err(ImportError::invalid(
+                    path,
+                    format!(
+                        "mesh {m}, primitive {p}: POSITION refers to accessor {index}, but there are {accessors}"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The bytes of every buffer of the document.
@@ -97,11 +144,130 @@ fn read_uri(uri: &str, path: &Path) -> Result<Vec<u8>, ImportError> {
             .decode(encoded)
             .map_err(|e| ImportError::invalid(path, format!("bad base64 buffer: {e}")));
     }
-    let file = path.parent().unwrap_or(Path::new(".")).join(uri);
-    std::fs::read(&file).map_err(|source| ImportError::Io {
-        path: file,
-        cause: source,
-    })
+    // A URI reference relative to the file (RFC 3986, percent-encoded); schemes (`http:`,
+    // `file:`) and absolute paths are refused, so an avatar reads only files beside it.
+    let refuse = |why: &str| ImportError::invalid(path, format!("buffer URI `{uri}`: {why}"));
+    let scheme = uri.split_once(':').is_some_and(|(s, _)| !s.contains('/'));
+    if scheme || uri.starts_with('/') || uri.starts_with('\\') {
+        return Err(refuse(
+            "only data: URIs and paths relative to the file are read",
+        ));
+    }
+    let relative = percent_encoding::percent_decode_str(uri)
+        .decode_utf8()
+        .map_err(|_| refuse("not UTF-8 once percent-decoded"))?;
+    let file = path.parent().unwrap_or(Path::new(".")).join(&*relative);
+    let io_error = |cause| ImportError::Io {
+        path: file.clone(),
+        cause,
+    };
+    // Only regular files: a device or a pipe could be read without end.
+    if !std::fs::metadata(&file).map_err(io_error)?.is_file() {
+        return Err(refuse("not a regular file"));
+    }
+    std::fs::read(&file).map_err(io_error)
+}
+
+/// Checks that every accessor of `primitive` that the import reads holds what gltf's readers
+/// assume (they would panic or misread otherwise).
+fn check_primitive(primitive: &gltf::Primitive<'_>, path: &Path) -> Result<(), ImportError> {
+    use gltf::Semantic;
+    use gltf::accessor::{DataType, Dimensions};
+    const FLOAT: &[DataType] = &[DataType::F32];
+    const UNORM: &[DataType] = &[DataType::U8, DataType::U16, DataType::F32];
+    for (semantic, accessor) in primitive.attributes() {
+        match semantic {
+            Semantic::Positions | Semantic::Normals => {
+                check_accessor(
+                    &accessor,
+                    &[Dimensions::Vec3],
+                    FLOAT,
+                    "a vertex attribute",
+                    path,
+                )?;
+            }
+            Semantic::TexCoords(0) => {
+                check_accessor(
+                    &accessor,
+                    &[Dimensions::Vec2],
+                    UNORM,
+                    "texture coordinates",
+                    path,
+                )?;
+            }
+            Semantic::Colors(0) => check_accessor(
+                &accessor,
+                &[Dimensions::Vec3, Dimensions::Vec4],
+                UNORM,
+                "vertex colours",
+                path,
+            )?,
+            _ => {}
+        }
+    }
+    if let Some(indices) = primitive.indices() {
+        check_accessor(
+            &indices,
+            &[Dimensions::Scalar],
+            &[DataType::U8, DataType::U16, DataType::U32],
+            "triangle indices",
+            path,
+        )?;
+    }
+    for target in primitive.morph_targets() {
+        for accessor in [target.positions(), target.normals(), target.tangents()]
+            .into_iter()
+            .flatten()
+        {
+            check_accessor(
+                &accessor,
+                &[Dimensions::Vec3],
+                FLOAT,
+                "a morph target",
+                path,
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// Checks that `accessor` (holding `what`) has one of `dimensions` and one of `types`, and that
+/// its elements fit their stride.
+pub(super) fn check_accessor(
+    accessor: &gltf::Accessor<'_>,
+    dimensions: &[gltf::accessor::Dimensions],
+    types: &[gltf::accessor::DataType],
+    what: &str,
+    path: &Path,
+) -> Result<(), ImportError> {
+    let index = accessor.index();
+    if !dimensions.contains(&accessor.dimensions()) || !types.contains(&accessor.data_type()) {
+        return Err(ImportError::invalid(
+            path,
+            format!(
+                "accessor {index} ({what}) holds {:?} of {:?}, expected {dimensions:?} of {types:?}",
+                accessor.dimensions(),
+                accessor.data_type()
+            ),
+        ));
+    }
+    let views = accessor
+        .view()
+        .into_iter()
+        .chain(accessor.sparse().map(|s| s.values().view()));
+    for view in views {
+        if view.stride().is_some_and(|stride| stride < accessor.size()) {
+            return Err(ImportError::invalid(
+                path,
+                format!(
+                    "accessor {index} ({what}): buffer view {} has a stride shorter than its {}-byte elements",
+                    view.index(),
+                    accessor.size()
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Every (mesh, world transform) reachable from the default scene (or the first scene, or, with no
@@ -184,6 +350,7 @@ impl RigBuilder {
         if primitive.mode() != gltf::mesh::Mode::Triangles {
             return Ok(());
         }
+        check_primitive(primitive, path)?;
         let reader = primitive.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
         let positions: Vec<[f32; 3]> = reader
             .read_positions()
@@ -231,25 +398,26 @@ impl RigBuilder {
             }
             _ => self.colors.extend(std::iter::repeat_n([1.0; 4], count)),
         }
-        let indices: Vec<u32> = match reader.read_indices() {
-            Some(i) => i.into_u32().map(|v| v + base as u32).collect(),
-            None => (base as u32..(base + count) as u32).collect(),
+        let too_many = || ImportError::invalid(path, "the meshes have more than 2^32 vertices");
+        let end = u32::try_from(base + count).map_err(|_| too_many())?;
+        let local: Vec<u32> = match reader.read_indices() {
+            Some(i) => i.into_u32().collect(),
+            None => (0..count as u32).collect(),
         };
-        if !indices.len().is_multiple_of(3) {
+        if !local.len().is_multiple_of(3) {
             return Err(ImportError::invalid(
                 path,
                 "a triangle primitive has a partial triangle",
             ));
         }
-        if let Some(bad) = indices.iter().find(|&&i| i as usize >= base + count) {
+        if let Some(bad) = local.iter().find(|&&i| i as usize >= count) {
             return Err(ImportError::invalid(
                 path,
-                format!(
-                    "a primitive refers to vertex {} of {count}",
-                    *bad as usize - base
-                ),
+                format!("a primitive refers to vertex {bad} of {count}"),
             ));
         }
+        let offset = end - count as u32;
+        let indices = local.into_iter().map(|i| i + offset).collect();
         let material = self.material_for(primitive);
         self.mesh.submeshes.push(Submesh { material, indices });
 

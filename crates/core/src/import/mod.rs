@@ -9,9 +9,9 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
-pub use self::animation::{RESAMPLE_FPS, parse_gltf_animation};
-pub use self::gltf::{load_gltf_rig, parse_gltf_rig};
-pub use self::obj::load_obj_mesh;
+pub use self::animation::{MAX_ANIMATION_WEIGHTS, RESAMPLE_FPS, parse_gltf_animation};
+pub use self::gltf::{load_gltf_rig, open_gltf, parse_gltf_rig};
+pub use self::obj::{load_obj_mesh, parse_obj_mesh};
 
 /// A head file could not be read. Every variant names the file.
 #[derive(Debug, Error)]

@@ -11,27 +11,30 @@ use crate::mesh::{Material, Mesh};
 /// bit-identical coordinates are treated as one by the faces that use them.
 pub fn load_obj_mesh(path: impl AsRef<Path>) -> Result<Mesh, ImportError> {
     let path = path.as_ref();
+    let text = std::fs::read_to_string(path).map_err(|source| ImportError::Io {
+        path: path.to_path_buf(),
+        cause: source,
+    })?;
+    parse_obj_mesh(&text, path)
+}
+
+/// Parses the text of an OBJ file as [`load_obj_mesh`] does; `path` names it in errors.
+pub fn parse_obj_mesh(text: &str, path: &Path) -> Result<Mesh, ImportError> {
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: false,
         ignore_points: true,
         ignore_lines: true,
     };
-    let (models, _) = tobj::load_obj(path, &options).map_err(|source| match source {
-        tobj::LoadError::OpenFileFailed => ImportError::Io {
-            path: path.to_path_buf(),
-            cause: std::io::Error::new(std::io::ErrorKind::NotFound, "cannot open the file"),
-        },
-        source => ImportError::Obj {
-            path: path.to_path_buf(),
-            cause: source,
-        },
-    })?;
-    let text = std::fs::read_to_string(path).map_err(|source| ImportError::Io {
+    // Materials are not read, so `mtllib` files are never opened.
+    let (models, _) = tobj::load_obj_buf(&mut text.as_bytes(), &options, |_| {
+        Err(tobj::LoadError::OpenFileFailed)
+    })
+    .map_err(|source| ImportError::Obj {
         path: path.to_path_buf(),
         cause: source,
     })?;
-    let positions = file_order_positions(&text, path)?;
+    let positions = file_order_positions(text, path)?;
     // tobj renumbers each object's vertices by first use; map them back to the file's numbering
     // through their (bit-identical) coordinates, so offsets indexed in file order line up.
     let mut original_index = std::collections::HashMap::new();

@@ -9,6 +9,7 @@ use std::path::Path;
 use facetalk_core::Motion;
 use facetalk_core::arkit::ARKIT_NAMES;
 use facetalk_core::gltf_export::pack_glb;
+use facetalk_core::import::open_gltf;
 use serde_json::{Value, json};
 
 use super::ExportError;
@@ -34,7 +35,7 @@ pub fn animate_avatar(
         path: path.to_path_buf(),
         detail,
     };
-    gltf::Gltf::from_slice(bytes).map_err(|e| invalid(format!("not a valid glTF: {e}")))?;
+    open_gltf(bytes, path).map_err(|e| invalid(format!("not a valid glTF: {e}")))?;
     let glb = gltf::binary::Glb::from_slice(bytes)
         .map_err(|_| invalid("only binary glTF (.glb) avatars can be written back".into()))?;
     let mut root: Value =
