@@ -51,35 +51,60 @@ pub fn decode_audio_16k(bytes: Vec<u8>, path: &Path) -> Result<Audio, AudioError
 /// format's marker in the first MiB, and a WAV header follows its marker.
 const HEAD_BYTES: usize = (1 << 20) + 4096;
 
-/// Refuses a WAVE_FORMAT_EXTENSIBLE header whose channel mask symphonia 0.6 would "correct" by
-/// shifting past 32 bits (`fix_wave_channel_mask`: a panic where overflow checks are on, a wrong
-/// mask where not): a mask with too few speakers for 31 or more channels, or for any missing
-/// speakers when its highest bit is set. Every RIFF/WAVE header in `head` is looked at (the probe
-/// skips leading junk); other files, and `fmt ` chunks not within `head`, are left to symphonia.
+/// The most channels a WAV file may declare; symphonia 0.6 reads at most 26 (32 for
+/// ambisonics) anyway.
+const MAX_WAV_CHANNELS: u16 = 32;
+
+/// Refuses WAV headers that symphonia 0.6 would overflow on (a panic where overflow checks are
+/// on, wrong values where not): a channel count of 0 or over [`MAX_WAV_CHANNELS`] (its block-size
+/// product overflows 16 bits), and a WAVE_FORMAT_EXTENSIBLE channel mask it would "correct" by
+/// shifting past 32 bits (`fix_wave_channel_mask`: too few speakers for 31 or more channels, or
+/// any missing when the mask's highest bit is set). Every RIFF/WAVE header in `head` is looked
+/// at (the probe skips leading junk); other files, and `fmt ` chunks not within `head`, are left
+/// to symphonia.
 fn check_wav_head(head: &[u8], path: &Path) -> Result<(), AudioError> {
     let starts = head
         .windows(12)
         .enumerate()
         .filter_map(|(at, w)| (w.starts_with(b"RIFF") && w.ends_with(b"WAVE")).then_some(at));
+    let refuse = |detail: String| {
+        Err(AudioError::Unsupported {
+            path: path.to_path_buf(),
+            detail,
+        })
+    };
     for start in starts {
-        if let Some((mask, channels)) = extensible_format(&head[start..]) {
-            let missing = i64::from(channels) - i64::from(mask.count_ones());
+        let Some(format) = wav_format(&head[start..]) else {
+            continue;
+        };
+        if !(1..=MAX_WAV_CHANNELS).contains(&format.channels) {
+            return refuse(format!(
+                "the WAV header declares {} channels (1 to {MAX_WAV_CHANNELS} are read)",
+                format.channels
+            ));
+        }
+        if let Some(mask) = format.extensible_mask {
+            let missing = i64::from(format.channels) - i64::from(mask.count_ones());
             if missing >= 31 || (missing > 0 && mask >> 31 == 1) {
-                return Err(AudioError::Unsupported {
-                    path: path.to_path_buf(),
-                    detail: format!(
-                        "the channel mask {mask:#010x} cannot describe {channels} channels"
-                    ),
-                });
+                return refuse(format!(
+                    "the channel mask {mask:#010x} cannot describe {} channels",
+                    format.channels
+                ));
             }
         }
     }
     Ok(())
 }
 
-/// The channel mask and channel count of a RIFF/WAVE file's `fmt ` chunk, if it is within
-/// `riff` and WAVE_FORMAT_EXTENSIBLE.
-fn extensible_format(riff: &[u8]) -> Option<(u32, u16)> {
+/// What [`check_wav_head`] reads of a `fmt ` chunk.
+struct WavFormat {
+    channels: u16,
+    /// The channel mask of a WAVE_FORMAT_EXTENSIBLE file.
+    extensible_mask: Option<u32>,
+}
+
+/// The `fmt ` chunk of a RIFF/WAVE file, if it is within `riff`.
+fn wav_format(riff: &[u8]) -> Option<WavFormat> {
     const EXTENSIBLE: u16 = 0xFFFE;
     let u16_at = |at: usize| {
         riff.get(at..at + 2)
@@ -93,8 +118,16 @@ fn extensible_format(riff: &[u8]) -> Option<(u32, u16)> {
     while let (Some(id), Some(len)) = (riff.get(at..at + 4), u32_at(at + 4)) {
         let body = at + 8;
         if id == b"fmt " {
-            let (tag, channels, mask) = (u16_at(body)?, u16_at(body + 2)?, u32_at(body + 20)?);
-            return (tag == EXTENSIBLE).then_some((mask, channels));
+            let (tag, channels) = (u16_at(body)?, u16_at(body + 2)?);
+            let extensible_mask = if tag == EXTENSIBLE {
+                Some(u32_at(body + 20)?)
+            } else {
+                None
+            };
+            return Some(WavFormat {
+                channels,
+                extensible_mask,
+            });
         }
         // Chunks are padded to an even length.
         at = body.checked_add(len as usize + len as usize % 2)?;
