@@ -1,7 +1,7 @@
 //! What facetalk's fuzz targets check on each input, one module per input format a user may
 //! bring. The cargo-fuzz targets in `fuzz/` call these functions on libFuzzer's inputs;
 //! `tests/replay.rs` runs the committed seeds and every past finding (`fuzz/regressions/`)
-//! through them in the ordinary test suite. Each function panics only on a bug: an input either
+//! through them in the ordinary test suite, with seeded mutants of every seed ([`mutate`]). Each function panics only on a bug: an input either
 //! gives a result that satisfies the stated property or an error, never a panic, a hang or a
 //! runaway allocation.
 
@@ -9,6 +9,7 @@ pub mod audio_decode;
 pub mod gltf_import;
 pub mod model_load;
 pub mod motion_json;
+pub mod mutate;
 pub mod obj_import;
 pub mod phone_tsv;
 pub mod resample_stream;

@@ -1,10 +1,11 @@
 //! Every committed seed of the fuzz targets, every past finding (`fuzz/regressions/<target>/`,
 //! each a crash or hang libFuzzer found, since fixed) and the model fixtures, run through the
-//! targets' checks: none may panic.
+//! targets' checks, and seeded mutants of them: none may panic.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 
+use facetalk_fuzz::mutate::Mutator;
 use facetalk_fuzz::{Check, TARGETS, model_load};
 
 fn repo() -> PathBuf {
@@ -96,4 +97,54 @@ fn subfolders(dir: &Path) -> Vec<PathBuf> {
         .collect();
     dirs.sort();
     dirs
+}
+
+/// Mutants of each target's inputs (seeds, past findings; for models, two packed fixtures), the
+/// same on every run: what CI can afford of fuzzing on every change. A failing mutant is saved
+/// under the test's temporary folder and named in the failure.
+#[test]
+fn seeded_mutants_of_every_input_pass_every_check() {
+    let fixtures = repo().join("tests/fixtures");
+    let read = |path: PathBuf| std::fs::read(path).expect("a fixture file");
+    let saved = Path::new(env!("CARGO_TARGET_TMPDIR")).join("fuzz-mutants");
+    let mut failures = Vec::new();
+    for (t, (target, check)) in TARGETS.into_iter().enumerate() {
+        let mut inputs: Vec<Vec<u8>> = files(&repo().join("fuzz/seeds").join(target))
+            .into_iter()
+            .chain(files(&repo().join("fuzz/regressions").join(target)))
+            .map(read)
+            .collect();
+        let mutants = if target == "model_load" {
+            let ours = fixtures.join("model/tiny_whisper_two_stage");
+            let peer = fixtures.join("peers/faceformer_biwi");
+            inputs.push(model_load::pack(
+                false,
+                &read(ours.join("model.json")),
+                &read(ours.join("model.safetensors")),
+                &[],
+            ));
+            inputs.push(model_load::pack(
+                true,
+                &read(peer.join("config.json")),
+                &read(peer.join("model.safetensors")),
+                &read(peer.join("template.safetensors")),
+            ));
+            40
+        } else {
+            600
+        };
+        let mut mutator = Mutator::new(t as u64);
+        for n in 0..mutants {
+            let input = &inputs[n % inputs.len()];
+            let other = &inputs[(n / inputs.len() + n) % inputs.len()];
+            let mutant = mutator.mutate(input, other);
+            if let Err(message) = run(check, &mutant) {
+                std::fs::create_dir_all(&saved).unwrap();
+                let file = saved.join(format!("{target}-{n}"));
+                std::fs::write(&file, &mutant).unwrap();
+                failures.push(format!("{}: {message}", file.display()));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
