@@ -25,6 +25,15 @@ use crate::speech_model::{Prediction, SpeechModel, VertexTopology};
 
 type Result<T> = std::result::Result<T, Error>;
 
+/// The `.json` output: the motion and the speech it was made from.
+#[derive(serde::Serialize)]
+struct MotionFile<'a> {
+    audio: Option<String>,
+    fps: f32,
+    frames: &'a [Vec<f32>],
+    names: &'a [String],
+}
+
 /// Where and how the motion goes.
 pub struct Target<'a> {
     /// The output file or directory.
@@ -131,9 +140,15 @@ pub fn write_motion(
                 path: out.to_path_buf(),
                 detail: e.to_string(),
             };
-            let mut value = serde_json::to_value(motion).map_err(invalid)?;
-            value["audio"] = serde_json::json!(speech.map(|s| s.path.display().to_string()));
-            write(serde_json::to_string(&value).map_err(invalid)?.as_bytes())?;
+            // Written straight from the motion: a `serde_json::Value` of it would take about
+            // 40 bytes per weight (an hour of speech: over 200 MB).
+            let file = MotionFile {
+                audio: speech.map(|s| s.path.display().to_string()),
+                fps: motion.fps,
+                frames: &motion.frames,
+                names: &motion.names,
+            };
+            write(&serde_json::to_vec(&file).map_err(invalid)?)?;
         }
         OutputFormat::LiveLinkCsv => write(live_link::to_csv(motion).as_bytes())?,
         OutputFormat::Npy if !target.vertices => {
