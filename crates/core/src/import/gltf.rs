@@ -231,8 +231,8 @@ fn check_primitive(primitive: &gltf::Primitive<'_>, path: &Path) -> Result<(), I
     Ok(())
 }
 
-/// Checks that `accessor` (holding `what`) has one of `dimensions` and one of `types`, and that
-/// its elements fit their stride.
+/// Checks that `accessor` (holding `what`) has elements, one of `dimensions` and one of
+/// `types`, and that its elements fit their stride.
 pub(super) fn check_accessor(
     accessor: &gltf::Accessor<'_>,
     dimensions: &[gltf::accessor::Dimensions],
@@ -241,6 +241,13 @@ pub(super) fn check_accessor(
     path: &Path,
 ) -> Result<(), ImportError> {
     let index = accessor.index();
+    // glTF requires at least one element; gltf 1.4's reader subtracts one from the count.
+    if accessor.count() == 0 {
+        return Err(ImportError::invalid(
+            path,
+            format!("accessor {index} ({what}) has no elements"),
+        ));
+    }
     if !dimensions.contains(&accessor.dimensions()) || !types.contains(&accessor.data_type()) {
         return Err(ImportError::invalid(
             path,

@@ -27,7 +27,8 @@ pub fn parse_obj_mesh(text: &str, path: &Path) -> Result<Mesh, ImportError> {
         ignore_lines: true,
     };
     // Materials are not read, so `mtllib` files are never opened.
-    let (models, _) = tobj::load_obj_buf(&mut text.as_bytes(), &options, |_| {
+    let geometry = positions_and_faces(text);
+    let (models, _) = tobj::load_obj_buf(&mut geometry.as_bytes(), &options, |_| {
         Err(tobj::LoadError::OpenFileFailed)
     })
     .map_err(|source| ImportError::Obj {
@@ -75,6 +76,29 @@ pub fn parse_obj_mesh(text: &str, path: &Path) -> Result<Mesh, ImportError> {
         Material::new("skin", [0.8, 0.62, 0.52, 1.0], 0.6),
     )
     .map_err(|e| ImportError::invalid(path, e.0))
+}
+
+/// `text` with only what the import reads: no texture-coordinate or normal lines, and face
+/// corners reduced to their vertex index (`f 1/2/3 …` → `f 1 …`). tobj 4 then never resolves
+/// texture or normal indices, which it multiplies unchecked (an out-of-range one overflowed).
+fn positions_and_faces(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for line in text.lines() {
+        let mut fields = line.split_whitespace();
+        match fields.next() {
+            Some("vt" | "vn" | "vp") => continue,
+            Some("f") => {
+                out.push('f');
+                for corner in fields {
+                    out.push(' ');
+                    out.push_str(corner.split('/').next().unwrap_or(corner));
+                }
+            }
+            _ => out.push_str(line),
+        }
+        out.push('\n');
+    }
+    out
 }
 
 /// The `v x y z` lines of an OBJ file, in file order.
