@@ -81,7 +81,10 @@ fn check_position_accessors(bytes: &[u8], path: &Path) -> Result<(), ImportError
         Ok(glb) => glb.json,
         Err(_) => std::borrow::Cow::Borrowed(bytes),
     };
-    let Ok(root) = serde_json::from_slice::<serde_json::Value>(&json) else {
+    // Read as gltf reads it: serde_json skips the strings of unknown keys without checking
+    // their UTF-8, so invalid bytes are replaced rather than refused here.
+    let Ok(root) = serde_json::from_str::<serde_json::Value>(&String::from_utf8_lossy(&json))
+    else {
         return Ok(());
     };
     let accessors = root["accessors"].as_array().map_or(0, Vec::len);
