@@ -261,23 +261,66 @@ pub(super) fn check_accessor(
             ),
         ));
     }
-    let views = accessor
-        .view()
-        .into_iter()
-        .chain(accessor.sparse().map(|s| s.values().view()));
-    for view in views {
-        if view.stride().is_some_and(|stride| stride < accessor.size()) {
-            return Err(ImportError::invalid(
-                path,
-                format!(
-                    "accessor {index} ({what}): buffer view {} has a stride shorter than its {}-byte elements",
-                    view.index(),
-                    accessor.size()
-                ),
-            ));
-        }
+    // gltf's reader computes where the last element ends unchecked (`(count − 1)·stride + size`,
+    // which overflows for huge counts and underflows for none): the counts must fit their views.
+    let (size, count) = (accessor.size(), accessor.count());
+    if let Some(view) = accessor.view() {
+        fits(&view, size, count, accessor.offset(), index, what, path)?;
+    }
+    if let Some(sparse) = accessor.sparse() {
+        let (indices, values) = (sparse.indices(), sparse.values());
+        let n = sparse.count();
+        let index_size = indices.index_type().size();
+        fits(
+            &indices.view(),
+            index_size,
+            n,
+            indices.offset(),
+            index,
+            what,
+            path,
+        )?;
+        fits(&values.view(), size, n, values.offset(), index, what, path)?;
     }
     Ok(())
+}
+
+/// Checks that `count` elements of `size` bytes from `offset` lie within `view`, at its stride
+/// (which must not be shorter than an element).
+fn fits(
+    view: &gltf::buffer::View<'_>,
+    size: usize,
+    count: usize,
+    offset: usize,
+    index: usize,
+    what: &str,
+    path: &Path,
+) -> Result<(), ImportError> {
+    let stride = view.stride().unwrap_or(size);
+    let end = count
+        .checked_sub(1)
+        .and_then(|last| last.checked_mul(stride))
+        .and_then(|at| at.checked_add(offset))
+        .and_then(|at| at.checked_add(size));
+    let problem = if count == 0 {
+        "has no elements".to_string()
+    } else if stride < size {
+        format!(
+            "reads buffer view {} at a stride shorter than its {size}-byte elements",
+            view.index()
+        )
+    } else if end.is_none_or(|end| end > view.length()) {
+        format!(
+            "claims {count} elements, more than buffer view {} holds",
+            view.index()
+        )
+    } else {
+        return Ok(());
+    };
+    Err(ImportError::invalid(
+        path,
+        format!("accessor {index} ({what}) {problem}"),
+    ))
 }
 
 /// Every (mesh, world transform) reachable from the default scene (or the first scene, or, with no
