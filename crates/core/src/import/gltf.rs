@@ -68,10 +68,36 @@ pub fn open_gltf(bytes: &[u8], path: &Path) -> Result<gltf::Gltf, ImportError> {
         }
     }
     check_position_accessors(bytes, path)?;
-    gltf::Gltf::from_slice(bytes).map_err(|source| ImportError::Gltf {
+    let document = gltf::Gltf::from_slice(bytes).map_err(|source| ImportError::Gltf {
         path: path.to_path_buf(),
         cause: source,
-    })
+    })?;
+    check_animation_targets(document.as_json(), path)?;
+    Ok(document)
+}
+
+/// Refuses an animation channel whose target node does not exist or whose target property is
+/// not one glTF defines: gltf-json 1.4 does not validate channel targets, and gltf's accessors
+/// for them unwrap (a panic).
+fn check_animation_targets(root: &gltf::json::Root, path: &Path) -> Result<(), ImportError> {
+    use gltf::json::validation::Checked;
+    for (a, animation) in root.animations.iter().enumerate() {
+        for (c, channel) in animation.channels.iter().enumerate() {
+            let node = channel.target.node.value();
+            let problem = if node >= root.nodes.len() {
+                format!("targets node {node}, but there are {}", root.nodes.len())
+            } else if !matches!(channel.target.path, Checked::Valid(_)) {
+                "targets a property glTF does not define".to_string()
+            } else {
+                continue;
+            };
+            return Err(ImportError::invalid(
+                path,
+                format!("animation {a}, channel {c} {problem}"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Refuses a primitive whose POSITION names an accessor that does not exist: gltf-json 1.4's
