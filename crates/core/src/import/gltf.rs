@@ -261,7 +261,8 @@ fn check_primitive(primitive: &gltf::Primitive<'_>, path: &Path) -> Result<(), I
 }
 
 /// Checks that `accessor` (holding `what`) has elements, one of `dimensions` and one of
-/// `types`, and that its elements fit their stride.
+/// `types`, and that its elements (and a sparse part's indices and values) lie within their
+/// buffer views at their strides.
 pub(super) fn check_accessor(
     accessor: &gltf::Accessor<'_>,
     dimensions: &[gltf::accessor::Dimensions],
