@@ -5,9 +5,12 @@
 
 #![cfg(unix)]
 
+mod common;
+use common::{facetalk_command, repo};
+
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::Duration;
 
 /// Speech files in the folder.
@@ -16,12 +19,6 @@ const FILES: usize = 10;
 const ROUNDS: usize = 20;
 /// Processes per round.
 const PROCESSES: usize = 3;
-
-fn repo(path: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .join(path)
-}
 
 /// A small deterministic generator (the test must reproduce its own schedule).
 struct Lcg(u64);
@@ -65,7 +62,7 @@ fn speech_folder(root: &Path) -> PathBuf {
 }
 
 fn start_batch(input: &Path, output: &Path, extra: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_facetalk"))
+    facetalk_command()
         .arg("batch")
         .arg(input)
         .arg("-o")

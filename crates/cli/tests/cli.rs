@@ -1,8 +1,11 @@
 //! The `facetalk` binary: every export format from phone timings, a user's avatar, and bad input
 //! that must end in a clear error, a non-zero exit code and no output file.
 
+mod common;
+use common::{facetalk, repo};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use facetalk_core::gltf_export::animation_glb;
 use facetalk_core::import::load_gltf_rig;
@@ -11,19 +14,6 @@ use facetalk_core::{Material, Mesh, MorphRig, MorphTarget, Motion};
 #[path = "../../../tests/support/khronos.rs"]
 mod khronos;
 use khronos::khronos_validate;
-
-fn repo(path: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .join(path)
-}
-
-fn facetalk(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_facetalk"))
-        .args(args)
-        .output()
-        .expect("the facetalk binary runs")
-}
 
 fn sample_phones() -> String {
     repo("assets/samples/hello.tsv").display().to_string()

@@ -2,8 +2,10 @@
 //! (1, 2, 4), in every output format, for the built-in speech model and for the phone-driven
 //! animator.
 
+mod common;
+use common::{facetalk_command, repo};
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 /// Every output format, by the path that asks for it (a trailing `/`: one OBJ per frame).
 const OUTPUTS: [&str; 8] = [
@@ -16,12 +18,6 @@ const OUTPUTS: [&str; 8] = [
     "talk.rhubarb.tsv",
     "frames/",
 ];
-
-fn repo(path: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .join(path)
-}
 
 /// The first 0.6 s of the sample sentence ("hel…") at 16 kHz, and phone timings for it.
 fn short_speech(dir: &Path) -> (PathBuf, PathBuf) {
@@ -86,7 +82,7 @@ fn animate(
 ) -> Vec<(String, Vec<u8>)> {
     std::fs::create_dir_all(dir).unwrap();
     let out = dir.join(output);
-    let status = Command::new(env!("CARGO_BIN_EXE_facetalk"))
+    let status = facetalk_command()
         .arg("animate")
         .args(args)
         .args(extra)

@@ -3,21 +3,10 @@
 //! that fills up mid-write: each ends with an error naming the file and the problem, exit code 1,
 //! no panic, and no output or temporary file left (docs/cli.md, "Bad input").
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+use common::{facetalk, facetalk_command, repo};
 
-fn repo(path: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .join(path)
-}
-
-fn facetalk(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_facetalk"))
-        .args(args)
-        .output()
-        .expect("run facetalk")
-}
+use std::path::Path;
 
 /// A float WAV of `samples` at `rate` Hz, mono.
 fn float_wav(path: &Path, rate: u32, samples: &[f32]) {
@@ -199,7 +188,7 @@ fn a_disk_that_fills_up_leaves_no_partial_output() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("talk.json");
     let wav = repo("assets/samples/hello.wav");
-    let mut command = Command::new(env!("CARGO_BIN_EXE_facetalk"));
+    let mut command = facetalk_command();
     command.arg("animate").arg(&wav).arg("-o").arg(&out);
     // SAFETY: only async-signal-safe libc calls between fork and exec.
     unsafe {

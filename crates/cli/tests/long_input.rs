@@ -7,19 +7,16 @@
 
 #![cfg(target_os = "linux")]
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+mod common;
+use common::{facetalk_command, repo};
+
+use std::path::Path;
+use std::process::Stdio;
 
 /// Seconds of speech.
 const SECONDS: u32 = 3600;
 /// Its sample rate.
 const RATE: u32 = 16_000;
-
-fn repo(path: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .join(path)
-}
 
 /// An hour of 16 kHz mono silence, written a second at a time.
 fn write_silence(path: &Path) {
@@ -77,7 +74,7 @@ fn write_timings(path: &Path) -> f64 {
 /// `getrusage(RUSAGE_CHILDREN)`'s `ru_maxrss` (in KiB on Linux), the largest of the children this
 /// process has waited for — here only this one, as this file holds a single test.
 fn run_measured(args: &[&str]) -> (bool, u64) {
-    let status = Command::new(env!("CARGO_BIN_EXE_facetalk"))
+    let status = facetalk_command()
         .args(args)
         .stdout(Stdio::null())
         .stderr(Stdio::inherit())
