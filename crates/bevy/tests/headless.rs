@@ -283,7 +283,9 @@ fn a_live_session_on_the_built_in_model_drives_the_face() {
     let mut fed = 0;
     let mut shown = Vec::new();
     loop {
-        // About one video frame of audio per update, as a microphone would deliver it.
+        // About one video frame of audio per update, at the pace a microphone delivers it (fed
+        // faster, the audio would all be in before the first frames are done, and a slow build
+        // would show only a few of them).
         if fed < samples.len() {
             let next = (fed + 533).min(samples.len());
             feed.push(&samples[fed..next]);
@@ -291,6 +293,8 @@ fn a_live_session_on_the_built_in_model_drives_the_face() {
             if fed == samples.len() {
                 feed.finish();
             }
+            let due = started + Duration::from_secs_f64(fed as f64 / 16_000.0);
+            std::thread::sleep(due.saturating_duration_since(Instant::now()));
         }
         app.update();
         let live = app.world().get::<LiveLipSync>(avatar.root).unwrap();
