@@ -7,22 +7,26 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-echo "== installing the Khronos glTF validator (tools/gltf-validator)"
+# Each step's heading carries the time since the start, so a slow step shows in any log (CI's
+# 25-minute budget).
+step() { printf '== [%d:%02d] %s\n' $((SECONDS / 60)) $((SECONDS % 60)) "$*"; }
+
+step "installing the Khronos glTF validator (tools/gltf-validator)"
 npm ci --prefix tools/gltf-validator --no-audit --no-fund --loglevel=error
 
-echo "== cargo fmt --check"
+step "cargo fmt --check"
 cargo fmt --all -- --check
 
-echo "== cargo clippy"
+step "cargo clippy"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
 # The player without its default `audio` feature (no ALSA): the silent output must stay in step.
-echo "== cargo clippy -p facetalk-viewer --no-default-features"
+step "cargo clippy -p facetalk-viewer --no-default-features"
 cargo clippy -p facetalk-viewer --no-default-features --all-targets --locked -- -D warnings
 
 # The library a game embeds: without default features it builds on samples alone, and no CLI,
 # window or GPU crate reaches it.
-echo "== cargo clippy -p facetalk --no-default-features (the lean library)"
+step "cargo clippy -p facetalk --no-default-features (the lean library)"
 cargo clippy -p facetalk --no-default-features --lib --locked -- -D warnings
 heavy=$(cargo tree -p facetalk -e normal --no-default-features --locked --prefix none \
   | grep -E '^(clap|indicatif|anyhow|egui|eframe|wgpu|rodio|symphonia) ' || true)
@@ -31,18 +35,20 @@ if [ -n "$heavy" ]; then
   exit 1
 fi
 
-echo "== cargo doc"
+step "cargo doc"
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
 
-echo "== cargo test"
+step "cargo test"
 cargo test --workspace --locked
 
 # Every crate packages, and the assets crate carries the default head and model
 # (`scripts/package-check.sh` without --no-verify also installs the CLI from the packages).
-echo "== cargo package"
+step "cargo package"
 scripts/package-check.sh --no-verify
 
 # The corpus generator's tests drive the CLI that `cargo test` just built for its own CLI tests
 # (a separate `cargo build -p facetalk-cli` resolves other features and rebuilds, ~2 min).
-echo "== pytest training/ (corpus generator, which drives target/debug/facetalk; converter; training)"
+step "pytest training/ (corpus generator, which drives target/debug/facetalk; converter; training)"
 FACETALK_BIN="${CARGO_TARGET_DIR:-$PWD/target}/debug/facetalk" "${PYTHON:-python3}" -m pytest -q training/
+
+step "all tests passed"
