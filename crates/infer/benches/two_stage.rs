@@ -25,7 +25,8 @@
 //! time, and per second of the process's CPU time, which a loaded machine does not inflate) on
 //! each thread count and length, working memory, and the ratio to PyTorch; streaming in chunks of
 //! `--chunk-ms` (the time of each push that completes a frame, CPU time per frame, the model's
-//! look-ahead, and whether the frames equal `animate`'s).
+//! look-ahead, the process's peak memory when the stream ends, and whether the frames equal
+//! `animate`'s).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -153,6 +154,9 @@ fn child(args: &[String]) {
             frames.extend(stream.finish().expect("finish"));
             let total = start.elapsed().as_secs_f64();
             let total_cpu = process_cpu_seconds() - start_cpu;
+            // The peak so far is the stream's own (the offline run below, for the comparison,
+            // raises it).
+            let stream_hwm = status_kib("VmHWM:");
             let offline = frames_of(model.animate(&audio, 0).expect("animate"));
             per_frame_push.sort_by(f64::total_cmp);
             per_frame_cpu.sort_by(f64::total_cmp);
@@ -164,7 +168,7 @@ fn child(args: &[String]) {
                 "lookahead_ms": lookahead_ms, "push_p50": pick(0.5), "push_p99": pick(0.99),
                 "push_cpu_p50": pick_cpu(0.5), "push_cpu_p99": pick_cpu(0.99),
                 "push_cpu_max": pick_cpu(1.0),
-                "push_max": pick(1.0),
+                "push_max": pick(1.0), "stream_hwm_kib": stream_hwm,
             })
         }
         other => panic!("unknown child mode {other:?}"),
@@ -579,9 +583,9 @@ fn main() {
 
     println!("\n## Streaming ({chunk_ms} ms chunks, {stream_seconds} s of audio)\n");
     println!(
-        "| threads | real time × (wall / CPU) | CPU µs per frame | push completing a frame (wall): median / p99 / max ms | its CPU time: median / p99 / max ms | look-ahead ms | equals animate |"
+        "| threads | real time × (wall / CPU) | CPU µs per frame | push completing a frame (wall): median / p99 / max ms | its CPU time: median / p99 / max ms | look-ahead ms | peak memory MiB | equals animate |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     let chunk = ((chunk_ms / 1000.0) * SAMPLE_RATE as f64).round().max(1.0) as usize;
     for &t in &threads {
         let threads_text = t.to_string();
@@ -607,7 +611,7 @@ fn main() {
         let ms = |k: &str| r[k].as_f64().unwrap() * 1000.0;
         let cpu = r["cpu_seconds"].as_f64().unwrap();
         println!(
-            "| {t} | {:.0} / {:.0} | {:.0} | {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} | {:.1} | {} |",
+            "| {t} | {:.0} / {:.0} | {:.0} | {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} | {:.1} | {:.0} | {} |",
             stream_seconds / r["seconds"].as_f64().unwrap(),
             stream_seconds / cpu,
             cpu * 1e6 / r["frames"].as_f64().unwrap(),
@@ -618,6 +622,7 @@ fn main() {
             ms("push_cpu_p99"),
             ms("push_cpu_max"),
             r["lookahead_ms"].as_f64().unwrap(),
+            r["stream_hwm_kib"].as_f64().unwrap() / 1024.0,
             r["identical"]
         );
     }
