@@ -38,10 +38,11 @@ def worst_class(overall: dict) -> float:
 
 
 def checkpoints(run: Path) -> list[tuple[str, Path]]:
-    """``(label, path)`` of the run's kept checkpoints, by step."""
+    """``(label, path)`` of the run's kept checkpoints, by step (or interpolation weight)."""
     found = []
-    for path in sorted(run.glob("step_*.pt"), key=lambda p: int(re.findall(r"\d+", p.stem)[0])):
-        found.append((path.stem, path))
+    for pattern in ("step_*.pt", "alpha_*.pt"):  # alpha_*: facetalk_train.interpolate
+        for path in sorted(run.glob(pattern), key=lambda p: int(re.findall(r"\d+", p.stem)[0])):
+            found.append((path.stem, path))
     for name in ("best", "checkpoint"):
         if (run / f"{name}.pt").exists():
             found.append((name, run / f"{name}.pt"))
