@@ -559,19 +559,28 @@ mod x86 {
                 c0 += unsafe { block512::<W, 4, 1>(job, r0, c0, out) };
             }
         }
-        for r in full..rows {
-            // As many independent accumulators as the panel allows (a single row's chains are
-            // latency-bound otherwise).
-            let mut c0 = 0;
-            while c0 < pw {
-                // SAFETY (each call): row r and the block's columns lie inside the operands.
-                c0 += match (pw - c0) / 16 {
-                    8.. => unsafe { block512::<W, 1, 8>(job, r, c0, out) },
-                    4..=7 => unsafe { block512::<W, 1, 4>(job, r, c0, out) },
-                    2..=3 => unsafe { block512::<W, 1, 2>(job, r, c0, out) },
-                    _ => unsafe { block512::<W, 1, 1>(job, r, c0, out) },
-                };
-            }
+        // The last one to three rows in one pass over the weights (products of few rows, as a
+        // stream's frames are, are bound by the bytes of weight they read), with as many
+        // independent accumulators as the registers allow (fewer chains are latency-bound).
+        let r = full;
+        let mut c0 = 0;
+        while c0 < pw {
+            // SAFETY (each call): rows r.. r + (rows - full) and the block's columns lie inside
+            // the operands.
+            c0 += match (rows - full, (pw - c0) / 16) {
+                (0, _) => break,
+                (1, 8..) => unsafe { block512::<W, 1, 8>(job, r, c0, out) },
+                (1, 4..=7) => unsafe { block512::<W, 1, 4>(job, r, c0, out) },
+                (1, 2..=3) => unsafe { block512::<W, 1, 2>(job, r, c0, out) },
+                (1, _) => unsafe { block512::<W, 1, 1>(job, r, c0, out) },
+                (2, 8..) => unsafe { block512::<W, 2, 8>(job, r, c0, out) },
+                (2, 4..=7) => unsafe { block512::<W, 2, 4>(job, r, c0, out) },
+                (2, 2..=3) => unsafe { block512::<W, 2, 2>(job, r, c0, out) },
+                (2, _) => unsafe { block512::<W, 2, 1>(job, r, c0, out) },
+                (_, 4..) => unsafe { block512::<W, 3, 4>(job, r, c0, out) },
+                (_, 2..=3) => unsafe { block512::<W, 3, 2>(job, r, c0, out) },
+                (_, _) => unsafe { block512::<W, 3, 1>(job, r, c0, out) },
+            };
         }
     }
 
@@ -641,8 +650,9 @@ mod x86 {
         unsafe { panel_avx2_body(job, rows, out) }
     }
 
-    /// The panel with 8-lane vectors: 4 rows × 2 vectors, single rows up to 8 vectors. Inlined
-    /// into the entry points above, which enable the target features.
+    /// The panel with 8-lane vectors: blocks of 4 rows × 2 vectors, then the last 1–3 rows
+    /// together (8, 4 or 2 vectors). Inlined into the entry points above, which enable the
+    /// target features.
     ///
     /// # Safety
     /// The CPU must support AVX2 and FMA (and F16C for `f16`); operands as for
@@ -658,17 +668,22 @@ mod x86 {
                 c0 += unsafe { block256::<W, 4, 2>(job, r0, c0, out) };
             }
         }
-        for r in full..rows {
-            let mut c0 = 0;
-            while c0 < pw {
-                // SAFETY (each call): row r and the block's columns lie inside the operands
-                // (panels are multiples of 16 columns).
-                c0 += match (pw - c0) / 16 {
-                    4.. => unsafe { block256::<W, 1, 8>(job, r, c0, out) },
-                    2..=3 => unsafe { block256::<W, 1, 4>(job, r, c0, out) },
-                    _ => unsafe { block256::<W, 1, 2>(job, r, c0, out) },
-                };
-            }
+        // The last one to three rows in one pass over the weights, as in `panel_avx512`, within
+        // AVX2's 16 registers.
+        let r = full;
+        let mut c0 = 0;
+        while c0 < pw {
+            // SAFETY (each call): rows r.. r + (rows - full) and the block's columns lie inside
+            // the operands (panels are multiples of 16 columns).
+            c0 += match (rows - full, (pw - c0) / 16) {
+                (0, _) => break,
+                (1, 4..) => unsafe { block256::<W, 1, 8>(job, r, c0, out) },
+                (1, 2..=3) => unsafe { block256::<W, 1, 4>(job, r, c0, out) },
+                (1, _) => unsafe { block256::<W, 1, 2>(job, r, c0, out) },
+                (2, 2..) => unsafe { block256::<W, 2, 4>(job, r, c0, out) },
+                (2, _) => unsafe { block256::<W, 2, 2>(job, r, c0, out) },
+                (_, _) => unsafe { block256::<W, 3, 2>(job, r, c0, out) },
+            };
         }
     }
 
