@@ -91,7 +91,8 @@ def lookahead_info(architecture: dict, frontend: dict | None = None) -> dict:
     return {"encoder_frames": None, "gather_right_frames": None, "decoder_frames": None, "total_ms": None}
 
 
-def build_config(model, cfg: dict, styles: list, data_hash: str | None, steps: int | None) -> dict:
+def build_config(model, cfg: dict, styles: list, data_hash: str | None, steps: int | None,
+                 interpolation: dict | None = None) -> dict:
     data = cfg.get("data", {})
     arch = model.cfg.to_dict() if hasattr(model, "cfg") else {}
     if isinstance(model, VQVAE):
@@ -122,7 +123,8 @@ def build_config(model, cfg: dict, styles: list, data_hash: str | None, steps: i
         "frontend": frontend,
         "lookahead": lookahead_info(arch, frontend),
         "architecture": arch,
-        "training": {"data_hash": data_hash, "seed": cfg.get("seed"), "steps": steps},
+        "training": {"data_hash": data_hash, "seed": cfg.get("seed"), "steps": steps,
+                     **({"interpolation": interpolation} if interpolation else {})},
     }
 
 
@@ -131,8 +133,10 @@ def dumps(obj) -> str:
 
 
 def export(model, cfg: dict, out_dir, styles: list, data_hash: str | None = None, steps: int | None = None,
-           keep_prior_encoder: bool = False) -> Path:
-    """Writes ``model.safetensors`` and ``model.json`` to ``out_dir``."""
+           keep_prior_encoder: bool = False, interpolation: dict | None = None) -> Path:
+    """Writes ``model.safetensors`` and ``model.json`` to ``out_dir`` (``interpolation``: the
+    sources and weight of a checkpoint made by ``facetalk_train.interpolate``, recorded under
+    ``training``)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     tensors = export_tensors(model, keep_prior_encoder)
@@ -145,7 +149,7 @@ def export(model, cfg: dict, out_dir, styles: list, data_hash: str | None = None
     weights = out_dir / "model.safetensors"
     # one metadata entry only: safetensors writes its metadata map in hash order
     save_file(tensors, weights, metadata={"format": "pt"})
-    config = build_config(model, cfg, styles, data_hash, steps)
+    config = build_config(model, cfg, styles, data_hash, steps, interpolation)
     config["tensors"] = {
         "file": weights.name,
         "sha256": hashlib.sha256(weights.read_bytes()).hexdigest(),
@@ -167,7 +171,7 @@ def export_checkpoint(checkpoint, out_dir, keep_prior_encoder: bool = False) -> 
     model.load_state_dict(state["model"])
     model.eval()
     return export(model, cfg, out_dir, state.get("styles", []), state.get("data_hash"), state.get("step"),
-                  keep_prior_encoder)
+                  keep_prior_encoder, state.get("interpolation"))
 
 
 def load_exported(directory):

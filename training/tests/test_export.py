@@ -62,3 +62,16 @@ def test_lookahead_counts_the_decoder_alignment_window():
     assert info["decoder_frames"] == 1
     assert abs(info["total_ms"] - (10.0 + 25.0 + 1000.0 * 3 / 30)) < 1e-9
     assert lookahead_info(dict(arch, encoder={"type": "log_mel", "lookahead_frames": None}))["total_ms"] is None
+
+
+def test_export_of_an_interpolated_checkpoint_records_it(trained, tmp_path):
+    from facetalk_train.interpolate import main as interpolate_main
+
+    ckpt = trained["two_stage"] / "checkpoint.pt"
+    interpolate_main(["--base", str(ckpt), "--tuned", str(ckpt), "--alpha", "0.25", "--out", str(tmp_path / "w")])
+    d = export_checkpoint(tmp_path / "w/alpha_0250.pt", tmp_path / "x")
+    record = json.loads((d / "model.json").read_text())["training"]["interpolation"]
+    assert record == {"base": str(ckpt), "tuned": str(ckpt), "alpha": 0.25}
+    # a checkpoint interpolated with itself is itself
+    plain = export_checkpoint(ckpt, tmp_path / "plain")
+    assert (d / "model.safetensors").read_bytes() == (plain / "model.safetensors").read_bytes()
