@@ -41,3 +41,10 @@ select_on_real_speech() {
   "$PY" -m facetalk_train.select_real --run "$OUT/$1" --out "$OUT/export/$1" --rig "$CORPUS/rig.npz" \
     --results "training/results/selection_$1.json"
 }
+
+# chosen_checkpoint NAME: the checkpoint select_on_real_speech chose for run NAME.
+chosen_checkpoint() {
+  "$PY" -c 'import json, sys; r = json.load(open(sys.argv[1])); print(r["selection"][r["chosen"]]["checkpoint"])' \
+    "training/results/selection_$1.json"
+}
+

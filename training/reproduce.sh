@@ -34,12 +34,20 @@ default_chain() {
   stage stage1 stage1_arkit stage1_arkit "$@"
   STAGE1=stage1_arkit stage stage2 stage2_whisper two_stage_whisper --set train.keep_checkpoints=true "$@"
   select_on_real_speech two_stage_whisper
+  # What ships (assets/model): the chosen checkpoint fine-tuned with sealed frames weighted 20,
+  # that run's chosen checkpoint, and weights interpolated between the two, chosen on real speech.
+  stage stage2 stage2_whisper_cw20 two_stage_whisper_cw20_synthetic --set train.keep_checkpoints=true \
+    --set "init_checkpoint=$(chosen_checkpoint two_stage_whisper)" "$@"
+  select_on_real_speech two_stage_whisper_cw20_synthetic
+  "$PY" -m facetalk_train.interpolate --base "$(chosen_checkpoint two_stage_whisper)" \
+    --tuned "$(chosen_checkpoint two_stage_whisper_cw20_synthetic)" --alpha 0.25,0.5,0.75 --out "$OUT/wise_cw20"
+  select_on_real_speech wise_cw20
   # the log-mel front end (assets/model_logmel, the fast option) against the same prior
   [ "${DEFAULT_ONLY:-0}" = 1 ] || { STAGE1=stage1_arkit stage stage2 stage2_arkit two_stage "$@" && export_model two_stage; }
 }
 if [ "${DEFAULT_ONLY:-0}" = 1 ]; then
   time default_chain "$@"
-  echo "default model (assets/model): $OUT/export/two_stage_whisper"
+  echo "default model (assets/model): $OUT/export/wise_cw20"
   exit 0
 fi
 ablation_chain() {
