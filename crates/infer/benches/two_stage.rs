@@ -25,8 +25,8 @@
 //! time, and per second of the process's CPU time, which a loaded machine does not inflate) on
 //! each thread count and length, working memory, and the ratio to PyTorch; streaming in chunks of
 //! `--chunk-ms` (the time of each push that completes a frame, CPU time per frame, the model's
-//! look-ahead, the process's peak memory when the stream ends, and whether the frames equal
-//! `animate`'s).
+//! look-ahead, the process's peak memory when the stream ends and its growth over the resident
+//! size with model and audio loaded, and whether the frames equal `animate`'s).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -583,7 +583,7 @@ fn main() {
 
     println!("\n## Streaming ({chunk_ms} ms chunks, {stream_seconds} s of audio)\n");
     println!(
-        "| threads | real time × (wall / CPU) | CPU µs per frame | push completing a frame (wall): median / p99 / max ms | its CPU time: median / p99 / max ms | look-ahead ms | peak memory MiB | equals animate |"
+        "| threads | real time × (wall / CPU) | CPU µs per frame | push completing a frame (wall): median / p99 / max ms | its CPU time: median / p99 / max ms | look-ahead ms | peak memory MiB (growth while streaming) | equals animate |"
     );
     println!("|---|---|---|---|---|---|---|---|");
     let chunk = ((chunk_ms / 1000.0) * SAMPLE_RATE as f64).round().max(1.0) as usize;
@@ -611,7 +611,7 @@ fn main() {
         let ms = |k: &str| r[k].as_f64().unwrap() * 1000.0;
         let cpu = r["cpu_seconds"].as_f64().unwrap();
         println!(
-            "| {t} | {:.0} / {:.0} | {:.0} | {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} | {:.1} | {:.0} | {} |",
+            "| {t} | {:.0} / {:.0} | {:.0} | {:.3} / {:.3} / {:.3} | {:.3} / {:.3} / {:.3} | {:.1} | {:.0} ({:.1}) | {} |",
             stream_seconds / r["seconds"].as_f64().unwrap(),
             stream_seconds / cpu,
             cpu * 1e6 / r["frames"].as_f64().unwrap(),
@@ -623,6 +623,8 @@ fn main() {
             ms("push_cpu_max"),
             r["lookahead_ms"].as_f64().unwrap(),
             r["stream_hwm_kib"].as_f64().unwrap() / 1024.0,
+            (r["stream_hwm_kib"].as_f64().unwrap() - r["rss_before_kib"].as_f64().unwrap())
+                / 1024.0,
             r["identical"]
         );
     }
