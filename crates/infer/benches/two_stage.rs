@@ -28,7 +28,7 @@
 //! look-ahead, the process's peak memory when the stream ends and its growth over the resident
 //! size with model and audio loaded, and whether the frames equal `animate`'s).
 
-use std::io::Write;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -54,13 +54,26 @@ fn thread_cpu_seconds() -> f64 {
         .map_or(f64::NAN, |ns| ns / 1e9)
 }
 
+/// The first `seconds` of the raw little-endian `f32` samples at `path`, read a block at a time
+/// (reading the whole file first would hold it twice, a peak the child's memory figures would
+/// then include).
 fn read_audio(path: &Path, seconds: f64) -> Vec<f32> {
-    let bytes = std::fs::read(path).expect("the benchmark audio");
-    let n = ((seconds * SAMPLE_RATE as f64) as usize).min(bytes.len() / 4);
-    bytes[..n * 4]
-        .chunks_exact(4)
-        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        .collect()
+    let mut file = std::io::BufReader::new(std::fs::File::open(path).expect("the benchmark audio"));
+    let len = std::fs::metadata(path).expect("the benchmark audio").len() as usize;
+    let n = ((seconds * SAMPLE_RATE as f64) as usize).min(len / 4);
+    let mut samples = Vec::with_capacity(n);
+    let mut block = vec![0u8; 1 << 16];
+    while samples.len() < n {
+        let take = ((n - samples.len()) * 4).min(block.len());
+        file.read_exact(&mut block[..take])
+            .expect("the benchmark audio");
+        samples.extend(
+            block[..take]
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+        );
+    }
+    samples
 }
 
 fn frames_of(animation: Animation) -> Vec<Vec<f32>> {
@@ -136,7 +149,9 @@ fn child(args: &[String]) {
             let chunk: usize = arg(args, "--chunk").expect("--chunk").parse().unwrap();
             let mut stream = model.stream(0).expect("a streamable model");
             let lookahead_ms = stream.lookahead_ms();
-            let mut frames = Vec::new();
+            // The frames, flattened into one buffer (one allocation per frame would add the
+            // allocator's overhead to the peak).
+            let (mut frames, mut frame_count) = (Vec::new(), 0);
             let mut per_frame_push = Vec::new();
             let mut per_frame_cpu = Vec::new();
             let (start, start_cpu) = (Instant::now(), process_cpu_seconds());
@@ -149,21 +164,27 @@ fn child(args: &[String]) {
                     per_frame_push.push(dt);
                     per_frame_cpu.push(d_cpu);
                 }
-                frames.extend(out);
+                frame_count += out.len();
+                frames.extend(out.into_iter().flatten());
             }
-            frames.extend(stream.finish().expect("finish"));
+            let last = stream.finish().expect("finish");
+            frame_count += last.len();
+            frames.extend(last.into_iter().flatten());
             let total = start.elapsed().as_secs_f64();
             let total_cpu = process_cpu_seconds() - start_cpu;
             // The peak so far is the stream's own (the offline run below, for the comparison,
             // raises it).
             let stream_hwm = status_kib("VmHWM:");
-            let offline = frames_of(model.animate(&audio, 0).expect("animate"));
+            let offline: Vec<f32> = frames_of(model.animate(&audio, 0).expect("animate"))
+                .into_iter()
+                .flatten()
+                .collect();
             per_frame_push.sort_by(f64::total_cmp);
             per_frame_cpu.sort_by(f64::total_cmp);
             let pick = |q: f64| per_frame_push[((per_frame_push.len() - 1) as f64 * q) as usize];
             let pick_cpu = |q: f64| per_frame_cpu[((per_frame_cpu.len() - 1) as f64 * q) as usize];
             json!({
-                "seconds": total, "cpu_seconds": total_cpu, "frames": frames.len(),
+                "seconds": total, "cpu_seconds": total_cpu, "frames": frame_count,
                 "identical": frames == offline,
                 "lookahead_ms": lookahead_ms, "push_p50": pick(0.5), "push_p99": pick(0.99),
                 "push_cpu_p50": pick_cpu(0.5), "push_cpu_p99": pick_cpu(0.99),
