@@ -20,6 +20,8 @@ from pathlib import Path
 
 import torch
 
+from .engine import load_checkpoint, save_checkpoint
+
 
 def interpolate(base: dict, tuned: dict, alpha: float) -> dict:
     """The state dict ``(1 − α)·base + α·tuned``; integer tensors (counters, indices) must agree
@@ -55,19 +57,16 @@ def main(argv=None):
     if any(not 0.0 <= x <= 1.0 for x in alphas):
         raise SystemExit(f"interpolate: --alpha values must lie in [0, 1], got {a.alpha}")
     try:
-        base = torch.load(a.base, map_location="cpu", weights_only=False)
-        tuned = torch.load(a.tuned, map_location="cpu", weights_only=False)
+        base = load_checkpoint(a.base)
+        tuned = load_checkpoint(a.tuned)
         if base["model_config"] != tuned["model_config"]:
             raise ValueError("the checkpoints' model configurations differ")
-        a.out.mkdir(parents=True, exist_ok=True)
         for alpha in alphas:
             state = {k: v for k, v in tuned.items() if k not in ("optimizer", "rng")}
             state["model"] = interpolate(base["model"], tuned["model"], alpha)
             state["interpolation"] = {"base": str(a.base), "tuned": str(a.tuned), "alpha": alpha}
             path = a.out / f"alpha_{round(alpha * 1000):04d}.pt"
-            tmp = path.with_name(path.name + ".part")
-            torch.save(state, tmp)
-            tmp.replace(path)
+            save_checkpoint(path, **state)
             print(f"wrote {path} (alpha {alpha})")
     except (OSError, KeyError, ValueError, RuntimeError) as e:
         raise SystemExit(f"interpolate: {e}") from e
