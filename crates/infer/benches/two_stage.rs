@@ -58,8 +58,9 @@ fn thread_cpu_seconds() -> f64 {
 /// (reading the whole file first would hold it twice, a peak the child's memory figures would
 /// then include).
 fn read_audio(path: &Path, seconds: f64) -> Vec<f32> {
-    let mut file = std::io::BufReader::new(std::fs::File::open(path).expect("the benchmark audio"));
-    let len = std::fs::metadata(path).expect("the benchmark audio").len() as usize;
+    let file = std::fs::File::open(path).expect("the benchmark audio");
+    let len = file.metadata().expect("the benchmark audio").len() as usize;
+    let mut file = std::io::BufReader::new(file);
     let n = ((seconds * SAMPLE_RATE as f64) as usize).min(len / 4);
     let mut samples = Vec::with_capacity(n);
     let mut block = vec![0u8; 1 << 16];
