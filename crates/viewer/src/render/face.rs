@@ -10,21 +10,38 @@ use wgpu::util::DeviceExt;
 use super::ViewUniform;
 use super::look::SurfaceLook;
 
-/// The per-material uniform block of `face.wgsl`.
+/// The per-material uniform block of `face.wgsl`, with the material's constant terms of the
+/// shading precomputed (see `Surface` there).
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 struct SurfaceUniform {
     base_color: [f32; 4],
     wrap: [f32; 4],
+    diffuse_scale: [f32; 4],
     spec: [f32; 4],
 }
 
 impl From<SurfaceLook> for SurfaceUniform {
     fn from(look: SurfaceLook) -> Self {
+        let scale = |wrap: f32| look.occlusion / (1.0 + wrap);
+        let a = look.roughness * look.roughness;
+        let a2 = a * a;
+        let k = (look.roughness + 1.0) * (look.roughness + 1.0) / 8.0;
         Self {
             base_color: look.base_color,
             wrap: [look.wrap[0], look.wrap[1], look.wrap[2], look.occlusion],
-            spec: [look.roughness, look.f0, look.specular, 0.0],
+            diffuse_scale: [
+                scale(look.wrap[0]),
+                scale(look.wrap[1]),
+                scale(look.wrap[2]),
+                0.0,
+            ],
+            spec: [
+                a2 - 1.0,
+                look.f0,
+                look.specular * a2 / (4.0 * std::f32::consts::PI),
+                k,
+            ],
         }
     }
 }
@@ -71,7 +88,7 @@ impl GpuFace {
         let mut parts = Vec::new();
         for submesh in &mesh.submeshes {
             let start = all.len() as u32;
-            all.extend_from_slice(&submesh.indices);
+            all.extend(front_to_back(&mesh.positions, &submesh.indices));
             let look = mesh
                 .materials
                 .get(submesh.material)
@@ -198,6 +215,23 @@ impl GpuFace {
     }
 }
 
+/// `indices`' triangles, nearest first as the default camera sees them (from +z, the way a glTF
+/// head faces): with the depth test, the fragments a nearer triangle hides are then rejected
+/// before they are shaded. Faces are drawn without back-face culling (inner lips and the mouth
+/// show both sides), so otherwise the back of the head is shaded wherever it comes first in the
+/// index order; on lavapipe that was about a tenth of the frame. Orbiting keeps the image exact,
+/// only less of the saving. The sort is stable, so equal depths keep their order.
+fn front_to_back(positions: &[[f32; 3]], indices: &[u32]) -> Vec<u32> {
+    let depth = |t: &[u32]| -> f32 {
+        t.iter()
+            .map(|&i| positions.get(i as usize).map_or(0.0, |p| p[2]))
+            .sum()
+    };
+    let mut triangles: Vec<&[u32]> = indices.chunks(3).collect();
+    triangles.sort_by(|a, b| depth(b).total_cmp(&depth(a)));
+    triangles.concat()
+}
+
 /// Position and normal of each vertex, interleaved as the vertex layout expects.
 fn interleave(positions: &[[f32; 3]], normals: &[[f32; 3]]) -> Vec<u8> {
     let data: Vec<[f32; 6]> = positions
@@ -223,6 +257,17 @@ fn edges(mesh: &Mesh) -> Vec<u32> {
 mod tests {
     use super::*;
     use facetalk_core::Material;
+
+    #[test]
+    fn triangles_are_drawn_nearest_first() {
+        let positions = [[0., 0., -1.], [1., 0., -1.], [0., 1., 2.], [1., 1., 2.]];
+        // A far triangle, a near one, and one in between.
+        let indices = [0, 1, 0, 2, 3, 2, 0, 1, 3];
+        assert_eq!(
+            front_to_back(&positions, &indices),
+            [2, 3, 2, 0, 1, 3, 0, 1, 0]
+        );
+    }
 
     #[test]
     fn shared_edges_appear_once() {

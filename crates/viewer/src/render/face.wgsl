@@ -21,7 +21,11 @@ struct Surface {
     base_color: vec4<f32>,
     // xyz: diffuse wrap per colour channel; w: ambient and diffuse occlusion (inside the mouth).
     wrap: vec4<f32>,
-    // x: roughness; y: specular reflectance at normal incidence; z: specular occlusion.
+    // xyz: occlusion / (1 + wrap), the wrapped diffuse term's scale per channel.
+    diffuse_scale: vec4<f32>,
+    // GGX with roughness r (a = r²) and Schlick-GGX k = (r + 1)² / 8, precomputed per material:
+    // x: a² − 1; y: specular reflectance at normal incidence; z: specular occlusion · a² / (4π);
+    // w: k.
     spec: vec4<f32>,
 };
 
@@ -51,33 +55,35 @@ fn vs_face(in: VertexIn) -> VertexOut {
     return out;
 }
 
-const PI: f32 = 3.14159265;
+// The light directions are unit vectors and the colours carry the intensities (set on the CPU),
+// and the material terms are precomputed (`Surface`): the fragment stage does only the
+// per-pixel part of the same formulas.
 
-fn wrapped(n_dot_l: f32, wrap: vec3<f32>) -> vec3<f32> {
-    return max((vec3<f32>(n_dot_l) + wrap) / (1.0 + wrap), vec3<f32>(0.0));
+// Wrapped diffuse: max((n·l + wrap) / (1 + wrap), 0) · occlusion per channel.
+fn diffuse(n_dot_l: f32) -> vec3<f32> {
+    return max(vec3<f32>(n_dot_l) + surface.wrap.xyz, vec3<f32>(0.0)) * surface.diffuse_scale.xyz;
 }
 
-fn specular(n: vec3<f32>, v: vec3<f32>, l: vec3<f32>, roughness: f32, f0: f32) -> f32 {
+// GGX D · Smith-Schlick G · Schlick F / (4 n·v), times the specular occlusion; `view_term` is
+// the part that depends on the view only, occlusion · a² / (4π) / (n·v (1 − k) + k) (the n·v of
+// G cancels the one of the denominator).
+fn specular(n: vec3<f32>, v: vec3<f32>, l: vec3<f32>, n_dot_l: f32, view_term: f32) -> f32 {
     let h = normalize(v + l);
-    let n_dot_l = max(dot(n, l), 0.0);
-    let n_dot_v = max(dot(n, v), 1e-3);
     let n_dot_h = max(dot(n, h), 0.0);
-    let v_dot_h = max(dot(v, h), 0.0);
-    let a = roughness * roughness;
-    let a2 = a * a;
-    let q = n_dot_h * n_dot_h * (a2 - 1.0) + 1.0;
-    let d = a2 / (PI * q * q);
-    let k = (roughness + 1.0) * (roughness + 1.0) / 8.0;
-    let g = (n_dot_v / (n_dot_v * (1.0 - k) + k)) * (n_dot_l / (n_dot_l * (1.0 - k) + k));
-    let f = f0 + (1.0 - f0) * pow(1.0 - v_dot_h, 5.0);
-    return d * g * f / (4.0 * n_dot_v);
+    let m = 1.0 - max(dot(v, h), 0.0);
+    let m2 = m * m;
+    let f0 = surface.spec.y;
+    let f = f0 + (1.0 - f0) * (m2 * m2 * m);
+    let q = n_dot_h * n_dot_h * surface.spec.x + 1.0;
+    let k = surface.spec.w;
+    return view_term * f * n_dot_l / (q * q * (n_dot_l * (1.0 - k) + k));
 }
 
-fn light(n: vec3<f32>, v: vec3<f32>, albedo: vec3<f32>, dir: vec4<f32>, color: vec4<f32>) -> vec3<f32> {
-    let l = normalize(dir.xyz);
-    let diffuse = albedo * wrapped(dot(n, l), surface.wrap.xyz) * surface.wrap.w;
-    let spec = specular(n, v, l, surface.spec.x, surface.spec.y) * surface.spec.z;
-    return color.rgb * dir.w * (diffuse + vec3<f32>(spec));
+fn light(n: vec3<f32>, v: vec3<f32>, albedo: vec3<f32>, view_term: f32, dir: vec4<f32>, color: vec4<f32>) -> vec3<f32> {
+    let l = dir.xyz;
+    let cosine = dot(n, l);
+    let spec = specular(n, v, l, max(cosine, 0.0), view_term);
+    return color.rgb * (albedo * diffuse(cosine) + vec3<f32>(spec));
 }
 
 fn filmic(x: vec3<f32>) -> vec3<f32> {
@@ -94,10 +100,12 @@ fn fs_face(in: VertexOut, @builtin(front_facing) front: bool) -> @location(0) ve
     let v = normalize(view.eye.xyz - in.world);
     let albedo = surface.base_color.rgb * in.color.rgb;
     let hemisphere = mix(view.ground.rgb, view.sky.rgb, 0.5 + 0.5 * n.y);
+    let k = surface.spec.w;
+    let view_term = surface.spec.z / (max(dot(n, v), 1e-3) * (1.0 - k) + k);
     var color = albedo * hemisphere * surface.wrap.w;
-    color += light(n, v, albedo, view.key_dir, view.key_color);
-    color += light(n, v, albedo, view.fill_dir, view.fill_color);
-    color += light(n, v, albedo, view.rim_dir, view.rim_color);
+    color += light(n, v, albedo, view_term, view.key_dir, view.key_color);
+    color += light(n, v, albedo, view_term, view.fill_dir, view.fill_color);
+    color += light(n, v, albedo, view_term, view.rim_dir, view.rim_color);
     return vec4<f32>(filmic(color), 1.0);
 }
 

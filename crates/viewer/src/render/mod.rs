@@ -115,7 +115,8 @@ pub struct Slot<'a> {
     pub rect: PixelRect,
 }
 
-/// The per-view uniform block of `face.wgsl`.
+/// The per-view uniform block of `face.wgsl`: light directions are unit vectors in world space,
+/// light colours are multiplied by their intensities.
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 struct ViewUniform {
@@ -361,6 +362,20 @@ impl FaceRenderer {
             let uniform = view_uniform(slot.camera, aspect, settings.background);
             queue.write_buffer(slot.face.view_buffer(), 0, bytemuck::bytes_of(&uniform));
         }
+        // Single-sample targets copy their background, painted once, under the frame; a
+        // multisampled one (which cannot be copied into) draws it in the pass.
+        let cached = backdrop.and(target.backdrop());
+        if let Some(cache) = cached {
+            if cache.mark_painted(settings.background) {
+                self.paint_backdrop(encoder, cache.view(), target.depth_view());
+            }
+            target.copy_backdrop(cache, encoder);
+        }
+        let load = if cached.is_some() {
+            wgpu::LoadOp::Load
+        } else {
+            wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT)
+        };
         let (view, resolve) = target.attachment();
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("faces"),
@@ -369,7 +384,7 @@ impl FaceRenderer {
                 depth_slice: None,
                 resolve_target: resolve,
                 ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                    load,
                     store: wgpu::StoreOp::Store,
                 },
             })],
@@ -385,10 +400,8 @@ impl FaceRenderer {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        if backdrop.is_some() {
-            pass.set_pipeline(&self.backdrop_pipeline);
-            pass.set_bind_group(0, &self.backdrop_group, &[]);
-            pass.draw(0..3, 0..1);
+        if backdrop.is_some() && cached.is_none() {
+            self.draw_backdrop(&mut pass);
         }
         for slot in slots {
             let r = slot.rect;
@@ -408,6 +421,47 @@ impl FaceRenderer {
         }
     }
 
+    /// Paints the background (its uniform already written) into `view`, with `depth` (of the
+    /// same size) as the depth attachment the backdrop pipeline expects.
+    fn paint_backdrop(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        view: &wgpu::TextureView,
+        depth: &wgpu::TextureView,
+    ) {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("background"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        self.draw_backdrop(&mut pass);
+    }
+
+    /// Draws the background's full-screen triangle.
+    fn draw_backdrop(&self, pass: &mut wgpu::RenderPass<'_>) {
+        pass.set_pipeline(&self.backdrop_pipeline);
+        pass.set_bind_group(0, &self.backdrop_group, &[]);
+        pass.draw(0..3, 0..1);
+    }
+
     /// Uploads `mesh` at its rest pose, as a [`GpuFace`].
     pub fn upload(&self, device: &wgpu::Device, mesh: &facetalk_core::Mesh) -> GpuFace {
         GpuFace::new(device, &self.view_layout, &self.surface_layout, mesh)
@@ -420,21 +474,22 @@ fn view_uniform(camera: &OrbitCamera, aspect: f32, background: Background) -> Vi
     let lights = look::Lights::portrait();
     let basis = camera.basis();
     let to_world = |d: [f32; 3]| (basis * glam::Vec3::from(d)).normalize();
-    let dir = |d: [f32; 3], intensity: f32| {
+    let dir = |d: [f32; 3]| {
         let w = to_world(d);
-        [w.x, w.y, w.z, intensity]
+        [w.x, w.y, w.z, 0.0]
     };
     let rgb = |c: [f32; 3]| [c[0], c[1], c[2], 1.0];
+    let radiance = |c: [f32; 3], intensity: f32| rgb(c.map(|x| x * intensity));
     let eye = camera.eye();
     ViewUniform {
         view_proj: camera.view_projection(aspect).to_cols_array_2d(),
         eye: [eye.x, eye.y, eye.z, 1.0],
-        key_dir: dir(lights.key.direction, lights.key.intensity),
-        key_color: rgb(lights.key.color),
-        fill_dir: dir(lights.fill.direction, lights.fill.intensity),
-        fill_color: rgb(lights.fill.color),
-        rim_dir: dir(lights.rim.direction, lights.rim.intensity),
-        rim_color: rgb(lights.rim.color),
+        key_dir: dir(lights.key.direction),
+        key_color: radiance(lights.key.color, lights.key.intensity),
+        fill_dir: dir(lights.fill.direction),
+        fill_color: radiance(lights.fill.color, lights.fill.intensity),
+        rim_dir: dir(lights.rim.direction),
+        rim_color: radiance(lights.rim.color, lights.rim.intensity),
         sky: rgb(lights.sky),
         ground: rgb(lights.ground),
         wire: background.wire_color(),

@@ -1,7 +1,10 @@
 //! Offscreen render targets: a colour texture (plus a multisampled one when the renderer
-//! multisamples), a depth texture, and reading the colour back as an image.
+//! multisamples), a depth texture, the background painted once for single-sample targets, and
+//! reading the colour back as an image.
 
-use super::{COLOR_FORMAT, DEPTH_FORMAT, RenderError};
+use std::sync::Mutex;
+
+use super::{Background, COLOR_FORMAT, DEPTH_FORMAT, RenderError};
 
 /// [`COLOR_FORMAT`]'s bytes read without sRGB decoding.
 const ENCODED_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -13,8 +16,38 @@ pub struct OffscreenTarget {
     encoded_view: wgpu::TextureView,
     multisampled: Option<wgpu::TextureView>,
     depth_view: wgpu::TextureView,
+    backdrop: Option<BackdropCache>,
     width: u32,
     height: u32,
+}
+
+/// A single-sample target's background, painted into a texture of its own when the background
+/// changes and copied under every frame: a copy costs a software rasterizer (lavapipe) a fraction
+/// of shading every pixel of the gradient each frame.
+pub(super) struct BackdropCache {
+    texture: wgpu::Texture,
+    view: wgpu::TextureView,
+    painted: Mutex<Option<Background>>,
+}
+
+impl BackdropCache {
+    /// The texture the background is painted into.
+    pub(super) fn view(&self) -> &wgpu::TextureView {
+        &self.view
+    }
+
+    /// Records that `background` is (about to be) painted, and says whether it had to be: false
+    /// when the texture holds it already.
+    pub(super) fn mark_painted(&self, background: Background) -> bool {
+        // A poisoned lock only means another thread panicked mid-update: repaint to be sure.
+        let mut painted = self
+            .painted
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let stale = *painted != Some(background);
+        *painted = Some(background);
+        stale
+    }
 }
 
 impl OffscreenTarget {
@@ -53,7 +86,8 @@ impl OffscreenTarget {
             1,
             wgpu::TextureUsages::RENDER_ATTACHMENT
                 | wgpu::TextureUsages::TEXTURE_BINDING
-                | wgpu::TextureUsages::COPY_SRC,
+                | wgpu::TextureUsages::COPY_SRC
+                | wgpu::TextureUsages::COPY_DST,
             &[ENCODED_FORMAT],
         );
         let encoded_view = color.create_view(&wgpu::TextureViewDescriptor {
@@ -77,12 +111,27 @@ impl OffscreenTarget {
             wgpu::TextureUsages::RENDER_ATTACHMENT,
             &[],
         );
+        let backdrop = (sample_count == 1).then(|| {
+            let texture = texture(
+                "background",
+                COLOR_FORMAT,
+                1,
+                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                &[],
+            );
+            BackdropCache {
+                view: texture.create_view(&Default::default()),
+                texture,
+                painted: Mutex::new(None),
+            }
+        });
         Ok(Self {
             color_view: color.create_view(&Default::default()),
             encoded_view,
             color,
             multisampled,
             depth_view: depth.create_view(&Default::default()),
+            backdrop,
             width,
             height,
         })
@@ -114,6 +163,20 @@ impl OffscreenTarget {
 
     pub(super) fn depth_view(&self) -> &wgpu::TextureView {
         &self.depth_view
+    }
+
+    /// The painted background of a single-sample target (none when multisampling).
+    pub(super) fn backdrop(&self) -> Option<&BackdropCache> {
+        self.backdrop.as_ref()
+    }
+
+    /// Records a copy of the painted background over the colour texture into `encoder`.
+    pub(super) fn copy_backdrop(&self, cache: &BackdropCache, encoder: &mut wgpu::CommandEncoder) {
+        encoder.copy_texture_to_texture(
+            cache.texture.as_image_copy(),
+            self.color.as_image_copy(),
+            self.color.size(),
+        );
     }
 
     /// Copies the colour texture into `encoder`'s commands for [`Readback::finish`].
