@@ -7,7 +7,7 @@ use std::sync::Arc;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use facetalk_viewer::app::{AppOptions, ViewerApp};
-use facetalk_viewer::bench::{TARGET_FPS, run_bench};
+use facetalk_viewer::bench::{TARGET_FPS, run_bench, run_player_bench};
 use facetalk_viewer::clip::Clip;
 use facetalk_viewer::headless::{Headless, SequenceOptions, render_sequence, write_png};
 use facetalk_viewer::job::Progress;
@@ -77,11 +77,15 @@ enum Command {
         #[arg(long, default_value_t = 1, value_parser = parse_samples)]
         samples: u32,
     },
-    /// Measure the renderer's frame rate headless (still, animated and export paths).
+    /// Measure the renderer's frame rate headless (still, animated and export paths), then the
+    /// whole player window's (interface, 3D view and drawing)
     Bench {
         /// Frame size, WIDTHxHEIGHT.
         #[arg(long, default_value = "1280x720", value_parser = parse_size)]
         size: (u32, u32),
+        /// The player window's size for the last case, WIDTHxHEIGHT (its default size).
+        #[arg(long, default_value = "1280x800", value_parser = parse_size)]
+        window: (u32, u32),
         /// Frames per case.
         #[arg(long, default_value_t = 300)]
         frames: usize,
@@ -209,6 +213,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Some(Command::Bench {
             size,
+            window,
             frames,
             samples,
             background,
@@ -228,14 +233,40 @@ fn run(cli: Cli) -> Result<()> {
                 background,
                 wireframe: false,
             };
-            for case in run_bench(&headless, &clip, &settings, size.0, size.1, frames.max(1))? {
+            let line = |name: &str, fps: f64, ms: f64| {
                 println!(
-                    "{:<48} {:>8.1} fps  {:>7.2} ms/frame  {:>5.2}× the {TARGET_FPS} fps target",
-                    case.name,
-                    case.fps(),
-                    case.ms_per_frame(),
-                    case.fps() / TARGET_FPS
+                    "{name:<48} {fps:>8.1} fps  {ms:>7.2} ms/frame  {:>5.2}× the {TARGET_FPS} fps target",
+                    fps / TARGET_FPS
                 );
+            };
+            for case in run_bench(&headless, &clip, &settings, size.0, size.1, frames.max(1))? {
+                line(case.name, case.fps(), case.ms_per_frame());
+                if !case.posing.is_zero() {
+                    println!(
+                        "  of which posing, normals and upload (CPU)   {:>7.2} ms/frame",
+                        case.posing_ms_per_frame()
+                    );
+                }
+            }
+            drop(headless);
+            let player = run_player_bench(clip, window.0, window.1, frames.max(1))?;
+            line(
+                &format!(
+                    "player window {}x{} (studio background)",
+                    window.0, window.1
+                ),
+                player.fps(),
+                player.ms_per_frame(player.elapsed()),
+            );
+            for (part, time) in [
+                (
+                    "interface (layout; the 3D view posed, submitted)",
+                    player.interface,
+                ),
+                ("tessellation", player.tessellation),
+                ("drawing the window, waiting for the GPU", player.drawing),
+            ] {
+                println!("  {part:<50} {:>7.2} ms/frame", player.ms_per_frame(time));
             }
             Ok(())
         }

@@ -5,11 +5,13 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use facetalk_core::Motion;
+use facetalk_viewer::bench::{run_bench, run_player_bench};
 use facetalk_viewer::clip::{Clip, Provenance};
 use facetalk_viewer::headless::{Headless, SequenceOptions, render_sequence};
 use facetalk_viewer::open::default_rig;
-use facetalk_viewer::render::RenderSettings;
 use facetalk_viewer::render::gpu::AdapterChoice;
+use facetalk_viewer::render::{Background, OffscreenTarget, RenderSettings};
+use facetalk_viewer::stage::Stage;
 
 /// Ten frames of the jaw opening.
 fn jaw_clip() -> Clip {
@@ -60,6 +62,57 @@ fn a_clip_renders_to_frames_and_a_contact_sheet() {
     let sheet = image::open(&report.contact_sheet).unwrap();
     assert!(sheet.width() > 96 && sheet.height() > 32);
     assert!(!dir.path().join("frame_00010.png").exists());
+}
+
+/// A single-sample target paints its background once and copies it under each frame: the
+/// copy must show what drawing the gradient in the pass shows (the multisampled path, compared
+/// away from the face, where every sample of a pixel is the same), and a new background must
+/// replace the painted one on a target that showed another.
+#[test]
+fn the_painted_background_matches_the_drawn_one_and_follows_changes() {
+    let (width, height) = (96, 64);
+    let single = Headless::new(AdapterChoice::Software, 1).unwrap();
+    let multi = Headless::new(AdapterChoice::Software, 4).unwrap();
+    let rig = default_rig().unwrap();
+    let draw = |headless: &Headless, target: &OffscreenTarget, background| {
+        let stage = Stage::new(&headless.renderer, &headless.gpu.device, rig.clone());
+        let settings = RenderSettings {
+            background,
+            wireframe: false,
+        };
+        headless
+            .draw(&[&stage], target, &settings, true)
+            .unwrap()
+            .unwrap()
+    };
+    let reused = single.target(width, height).unwrap();
+    let studio = draw(&single, &reused, Background::Studio);
+    let light_after_studio = draw(&single, &reused, Background::Light);
+    let light = draw(
+        &single,
+        &single.target(width, height).unwrap(),
+        Background::Light,
+    );
+    assert_eq!(
+        light_after_studio, light,
+        "a changed background is repainted"
+    );
+    assert_ne!(studio.get_pixel(2, 2), light.get_pixel(2, 2));
+
+    for background in [Background::Studio, Background::Light] {
+        let copied = draw(&single, &single.target(width, height).unwrap(), background);
+        let drawn = draw(&multi, &multi.target(width, height).unwrap(), background);
+        // The face sits in the middle; the left and right eighths are background only.
+        for y in 0..height {
+            for x in (0..width / 8).chain(width - width / 8..width) {
+                let (a, b) = (copied.get_pixel(x, y), drawn.get_pixel(x, y));
+                assert!(
+                    a.0.iter().zip(b.0).all(|(p, q)| p.abs_diff(q) <= 1),
+                    "{background:?} at ({x}, {y}): copied {a:?}, drawn {b:?}"
+                );
+            }
+        }
+    }
 }
 
 fn viewer() -> Command {
@@ -190,4 +243,22 @@ fn speech_alone_is_animated_by_the_built_in_model() {
     assert!(out.join("frame_00097.png").is_file(), "{stderr}");
     assert!(!out.join("frame_00098.png").exists(), "{stderr}");
     assert!(out.join("contact_sheet.png").is_file());
+}
+
+/// `facetalk-viewer bench`'s cases run on lavapipe: the renderer's three cases, with the posing
+/// timed where the case poses, and the whole player window frame by frame.
+#[test]
+fn the_bench_measures_every_case_and_the_player_window() {
+    let headless = Headless::new(AdapterChoice::Software, 1).unwrap();
+    let clip = jaw_clip();
+    let cases = run_bench(&headless, &clip, &RenderSettings::default(), 64, 48, 4).unwrap();
+    assert_eq!(cases.len(), 3);
+    assert!(cases.iter().all(|c| c.frames == 4 && c.fps() > 0.0));
+    assert!(cases[0].posing.is_zero(), "the still face is not posed");
+    assert!(cases[1..].iter().all(|c| !c.posing.is_zero()));
+    drop(headless);
+    let player = run_player_bench(jaw_clip(), 320, 240, 3).unwrap();
+    assert_eq!(player.frames, 3);
+    assert!(!player.interface.is_zero() && !player.drawing.is_zero());
+    assert!(player.fps() > 0.0);
 }
