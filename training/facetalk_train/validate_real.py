@@ -8,7 +8,8 @@ evaluation head's rig (a ``vertices`` system's offsets are added to the rig's ne
 measures in millimetres, with the lip gap of ``evaluate.lip_gap``:
 
 - ``bilabial_closure``: the share of P, B, M phones during which the gap falls below
-  ``closure_mm`` (1 mm) on at least one frame of the phone ± 1 frame (``evaluate.closure_hits``).
+  ``closure_mm`` (1 mm) on at least one frame of the phone ± 1 frame (``evaluate.closure_hits``);
+  per phone in ``bilabial_by_phone`` (the nasal M is the one real voices lose most).
 - ``open_vowel_opening``: the share of open vowels (AA AE AH AO AW AY) whose largest gap within
   the phone ± 1 frame reaches ``open_mm`` (6 mm); ``open_vowel_gap_mm``: the mean of those maxima
   (per vowel in ``open_vowel_by_phone``).
@@ -41,7 +42,7 @@ import torch
 
 from .arkit import ARKIT_NAMES, JAW_OPEN
 from .data import load_audio
-from .evaluate import Rig, closure_hits, lip_gap, phone_events
+from .evaluate import BILABIALS, Rig, closure_hits, lip_gap, phone_events
 from .export import load_exported
 from .inference import animate
 
@@ -97,7 +98,11 @@ def measure(gap: np.ndarray, jaw: np.ndarray | None, phones, fps: int, closure_m
             open_mm: float = 6.0) -> dict:
     """The raw observations of one recording: closure hits, open-vowel maxima, pause frames."""
     t = len(gap)
-    bilabials = [(s, min(e, t - 1)) for s, e in phone_events(phones, fps) if s < t]
+
+    def events(names):
+        return [(s, min(e, t - 1)) for s, e in phone_events(phones, fps, names) if s < t]
+
+    bilabials = events(BILABIALS)
     vowels = []
     for v in OPEN_VOWELS:
         for s, e in phone_events(phones, fps, {v}):
@@ -114,6 +119,8 @@ def measure(gap: np.ndarray, jaw: np.ndarray | None, phones, fps: int, closure_m
     if jaw is not None:
         rest &= jaw[frames] <= REST_JAW
     return {"closures": closure_hits(gap, bilabials, closure_mm, TOLERANCE_FRAMES),
+            "closures_by_phone": {p.upper(): closure_hits(gap, events({p}), closure_mm, TOLERANCE_FRAMES)
+                                  for p in sorted(BILABIALS)},
             "vowels": vowels, "rest": rest.tolist(),
             "pause_jaw": None if jaw is None else jaw[frames].tolist()}
 
@@ -128,6 +135,11 @@ def summarise(records: list[dict]) -> dict:
     vowels = [v for r in records for v in r["vowels"]]
     rest = [f for r in records for f in r["rest"]]
     jaws = [j for r in records if r["pause_jaw"] is not None for j in r["pause_jaw"]]
+    bilabial_by_phone = {}
+    for p in sorted(BILABIALS):
+        hits = [h for r in records for h in r["closures_by_phone"][p.upper()]]
+        if hits:
+            bilabial_by_phone[p.upper()] = {"n": len(hits), "closure": _share(hits)}
     by_phone = {}
     for v in OPEN_VOWELS:
         mine = [(g, ok) for p, g, ok in vowels if p == v.upper()]
@@ -135,6 +147,7 @@ def summarise(records: list[dict]) -> dict:
             by_phone[v.upper()] = {"n": len(mine), "opening": _share([ok for _, ok in mine]),
                                    "gap_mm": float(np.mean([g for g, _ in mine]))}
     return {"recordings": len(records), "bilabials": len(closures), "bilabial_closure": _share(closures),
+            "bilabial_by_phone": bilabial_by_phone,
             "open_vowels": len(vowels), "open_vowel_opening": _share([ok for _, _, ok in vowels]),
             "open_vowel_gap_mm": float(np.mean([g for _, g, _ in vowels])) if vowels else None,
             "open_vowel_by_phone": by_phone, "pause_frames": len(rest), "pause_rest": _share(rest),

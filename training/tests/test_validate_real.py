@@ -50,7 +50,14 @@ def test_ideal_system_closes_opens_and_rests():
     assert (m["bilabials"], m["open_vowels"], m["pause_frames"]) == (2, 2, PAUSE_FRAMES)
     assert m["open_vowel_gap_mm"] == pytest.approx(12.0, abs=1e-3)
     assert m["open_vowel_by_phone"]["AA"] == {"n": 1, "opening": 1.0, "gap_mm": pytest.approx(12.0, abs=1e-3)}
+    assert m["bilabial_by_phone"] == {"B": {"n": 1, "closure": 1.0}, "M": {"n": 1, "closure": 1.0}}
     assert m["pause_jaw_open"] == 0.0
+
+
+def test_closure_is_counted_per_bilabial_phone():
+    m = score(jaw_track([*range(8, 13)]))  # the jaw opens (12 mm) over M (frames 9-11) ± 1 frame
+    assert m["bilabial_closure"] == 0.5
+    assert m["bilabial_by_phone"] == {"B": {"n": 1, "closure": 1.0}, "M": {"n": 1, "closure": 0.0}}
 
 
 def test_neutral_system_closure_depends_on_the_rest_seal():
