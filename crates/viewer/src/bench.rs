@@ -69,7 +69,6 @@ pub fn run_bench(
     let mut weights = Vec::new();
     let fps = f64::from(clip.rig_motion.fps);
     let duration = clip.duration_secs().max(1e-3);
-    let mut posing = Duration::ZERO;
     let mut pose = |stage: &mut Stage, k: usize| -> Result<Duration, HeadlessError> {
         clip.rig_motion
             .weights_at((k as f64 / fps) % duration, &mut weights);
@@ -99,6 +98,7 @@ pub fn run_bench(
         ("animated face (pose + normals + upload + draw)", false),
         ("export (animated + read back)", true),
     ] {
+        let mut posing = Duration::ZERO;
         let start = Instant::now();
         for k in 0..frames {
             posing += pose(&mut stage, k)?;
@@ -108,7 +108,7 @@ pub fn run_bench(
             name,
             frames,
             elapsed: start.elapsed(),
-            posing: std::mem::take(&mut posing),
+            posing,
         });
     }
     Ok(cases)
@@ -214,7 +214,7 @@ pub fn run_player_bench(
                 egui::Pos2::ZERO,
                 egui::vec2(width as f32, height as f32),
             )),
-            time: Some(k as f64 / crate::bench::TARGET_FPS),
+            time: Some(k as f64 / TARGET_FPS),
             ..Default::default()
         };
         let start = Instant::now();
@@ -223,50 +223,60 @@ pub fn run_player_bench(
         let laid_out = Instant::now();
         let jobs = ctx.tessellate(output.shapes, output.pixels_per_point);
         let tessellated = Instant::now();
-        let mut renderer = state.renderer.write();
-        for (id, deltas) in textures.set.drain() {
-            for delta in &deltas {
-                renderer.update_texture(&state.device, &state.queue, id, delta);
-            }
-        }
-        let mut encoder = state.device.create_command_encoder(&Default::default());
-        let callbacks =
-            renderer.update_buffers(&state.device, &state.queue, &mut encoder, &jobs, &screen);
-        {
-            let mut pass = encoder
-                .begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("player window"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &window_view,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    depth_stencil_attachment: None,
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                })
-                .forget_lifetime();
-            renderer.render(&mut pass, &jobs, &screen);
-        }
-        state
-            .queue
-            .submit(callbacks.into_iter().chain([encoder.finish()]));
-        state
-            .device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| RenderError::Device(e.to_string()))?;
-        for id in textures.free.drain() {
-            renderer.free_texture(&id);
-        }
-        drop(renderer);
+        draw_window(&state, &window_view, &screen, &jobs, &mut textures)?;
         bench.interface += laid_out - start;
         bench.tessellation += tessellated - laid_out;
         bench.drawing += tessellated.elapsed();
     }
     Ok(bench)
+}
+
+/// What eframe's painter does with a frame's output: applies the texture changes, uploads and
+/// draws the triangles into `view`, submits and waits for the GPU, then frees the textures the
+/// frame dropped.
+fn draw_window(
+    state: &egui_wgpu::RenderState,
+    view: &wgpu::TextureView,
+    screen: &egui_wgpu::ScreenDescriptor,
+    jobs: &[egui::ClippedPrimitive],
+    textures: &mut egui::TexturesDelta,
+) -> Result<(), RenderError> {
+    let (device, queue) = (&state.device, &state.queue);
+    let mut renderer = state.renderer.write();
+    for (id, deltas) in textures.set.drain() {
+        for delta in &deltas {
+            renderer.update_texture(device, queue, id, delta);
+        }
+    }
+    let mut encoder = device.create_command_encoder(&Default::default());
+    let callbacks = renderer.update_buffers(device, queue, &mut encoder, jobs, screen);
+    {
+        let mut pass = encoder
+            .begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("player window"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            })
+            .forget_lifetime();
+        renderer.render(&mut pass, jobs, screen);
+    }
+    queue.submit(callbacks.into_iter().chain([encoder.finish()]));
+    device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| RenderError::Device(e.to_string()))?;
+    for id in textures.free.drain() {
+        renderer.free_texture(&id);
+    }
+    Ok(())
 }

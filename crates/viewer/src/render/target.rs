@@ -37,7 +37,8 @@ impl BackdropCache {
     }
 
     /// Records that `background` is (about to be) painted, and says whether it had to be: false
-    /// when the texture holds it already.
+    /// when the texture holds it already. The caller records the painting into commands it
+    /// submits.
     pub(super) fn mark_painted(&self, background: Background) -> bool {
         // A poisoned lock only means another thread panicked mid-update: repaint to be sure.
         let mut painted = self
