@@ -21,12 +21,26 @@ pub const DEFAULT_HEAD_REGIONS_JSON: &str = include_str!("../face/regions.json")
 /// The default speech model's configuration (`assets/model/model.json`).
 pub const DEFAULT_MODEL_JSON: &str = include_str!("../model/model.json");
 
-/// The default speech model's weights in safetensors (`assets/model/model.safetensors`).
-pub const DEFAULT_MODEL_WEIGHTS: &[u8] = include_bytes!("../model/model.safetensors");
+/// The default speech model's weights in safetensors (`assets/model/model.safetensors`), at an
+/// 8-byte-aligned address: safetensors aligns each tensor's data to its element size within the
+/// file, so the tensors can then be read in place.
+pub const DEFAULT_MODEL_WEIGHTS: &[u8] = {
+    const ALIGNED: &Aligned<[u8]> = &Aligned(*include_bytes!("../model/model.safetensors"));
+    &ALIGNED.0
+};
+
+/// Bytes starting at an 8-byte-aligned address.
+#[repr(C, align(8))]
+struct Aligned<B: ?Sized>(B);
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_model_weights_are_aligned() {
+        assert_eq!(DEFAULT_MODEL_WEIGHTS.as_ptr() as usize % 8, 0);
+    }
 
     #[test]
     fn the_files_are_what_they_claim() {

@@ -5,6 +5,7 @@
 //! truncated or malformed file is detected from its header before any tensor is read, so it never
 //! causes a panic or an allocation sized by untrusted data.
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -250,7 +251,7 @@ impl Weights {
         &self,
         name: &str,
         expected: &[usize],
-    ) -> Result<Option<Vec<half::f16>>, WeightsError> {
+    ) -> Result<Option<Cow<'_, [half::f16]>>, WeightsError> {
         self.check_shape(name, expected)?;
         let info = self.metadata.info(name).ok_or_else(|| self.missing(name))?;
         if info.dtype != Dtype::F16 {
@@ -259,11 +260,18 @@ impl Weights {
         let (start, end) = info.data_offsets;
         // In bounds: see `get_any_shape`.
         let bytes = &self.mmap[self.data_start + start..self.data_start + end];
+        // Read in place where the stored bytes already are `f16` values (a little-endian CPU and
+        // 2-byte-aligned data, as safetensors writes it); else copied value by value.
         Ok(Some(
-            bytes
-                .chunks_exact(2)
-                .map(|b| half::f16::from_le_bytes([b[0], b[1]]))
-                .collect(),
+            match bytemuck::try_cast_slice::<u8, half::f16>(bytes) {
+                Ok(values) if cfg!(target_endian = "little") => Cow::Borrowed(values),
+                _ => Cow::Owned(
+                    bytes
+                        .chunks_exact(2)
+                        .map(|b| half::f16::from_le_bytes([b[0], b[1]]))
+                        .collect(),
+                ),
+            },
         ))
     }
 
@@ -378,7 +386,7 @@ impl<'a> WeightsPrefix<'a> {
         &self,
         name: &str,
         expected: &[usize],
-    ) -> Result<Option<Vec<half::f16>>, WeightsError> {
+    ) -> Result<Option<Cow<'a, [half::f16]>>, WeightsError> {
         self.weights.get_f16(&self.full_name(name), expected)
     }
 
@@ -422,7 +430,12 @@ mod tests {
         ];
         let bytes = safetensors::serialize(views, None).unwrap();
         let weights = Weights::from_bytes(bytes, "<test>").unwrap();
-        assert_eq!(weights.get_f16("half", &[3]).unwrap(), Some(halves));
+        let read = weights.get_f16("half", &[3]).unwrap().unwrap();
+        assert_eq!(*read, *halves);
+        assert!(
+            matches!(read, Cow::Borrowed(_)),
+            "aligned f16 data is read in place"
+        );
         assert_eq!(weights.prefix("").get_f16("float", &[2]).unwrap(), None);
         assert!(matches!(
             weights.get_f16("half", &[2]),
@@ -432,5 +445,28 @@ mod tests {
             weights.get_f16("absent", &[1]),
             Err(WeightsError::Missing { .. })
         ));
+    }
+
+    #[test]
+    fn unaligned_f16_tensors_are_copied() {
+        // One byte of U8 before the F16 data, which so starts at an odd offset.
+        let header = br#"{"pad":{"dtype":"U8","shape":[1],"data_offsets":[0,1]},"half":{"dtype":"F16","shape":[2],"data_offsets":[1,5]}}"#;
+        let mut header = header.to_vec();
+        while !header.len().is_multiple_of(8) {
+            header.push(b' ');
+        }
+        let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
+        bytes.extend_from_slice(&header);
+        bytes.push(7);
+        for v in [0.5f32, -3.0] {
+            bytes.extend_from_slice(&half::f16::from_f32(v).to_le_bytes());
+        }
+        let weights = Weights::from_bytes(bytes, "<test>").unwrap();
+        let read = weights.get_f16("half", &[2]).unwrap().unwrap();
+        assert_eq!(
+            read.iter().map(|h| h.to_f32()).collect::<Vec<_>>(),
+            [0.5, -3.0]
+        );
+        assert!(matches!(read, Cow::Owned(_)));
     }
 }
