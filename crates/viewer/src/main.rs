@@ -78,7 +78,7 @@ enum Command {
         samples: u32,
     },
     /// Measure the renderer's frame rate headless (still, animated and export paths), then the
-    /// whole player window's (interface, 3D view and drawing)
+    /// whole player window's (interface, 3D view and drawing).
     Bench {
         /// Frame size, WIDTHxHEIGHT.
         #[arg(long, default_value = "1280x720", value_parser = parse_size)]
