@@ -12,8 +12,19 @@ use super::Side;
 
 /// Radians of orbit per point dragged.
 const ORBIT_PER_POINT: f32 = 0.008;
-/// Samples per pixel in the window (the headless renderer and the tests use 1).
+/// Samples per pixel in the window on a GPU (the headless renderer and the tests use 1).
 const WINDOW_SAMPLES: u32 = 4;
+
+/// Samples per pixel for the window's adapter: [`WINDOW_SAMPLES`] on a GPU, 1 on a software
+/// rasterizer (lavapipe), where four samples cost four times the shading (1280×720: 47–56 ms a
+/// frame against 11–14 ms) and single-sample targets copy their background instead of shading it.
+fn window_samples(device_type: wgpu::DeviceType) -> u32 {
+    if device_type == wgpu::DeviceType::Cpu {
+        1
+    } else {
+        WINDOW_SAMPLES
+    }
+}
 
 /// GPU state of the 3D view.
 pub struct Viewport {
@@ -29,7 +40,10 @@ impl Viewport {
     /// Pipelines on the window's device.
     pub fn new(render_state: &egui_wgpu::RenderState) -> Self {
         Self {
-            renderer: FaceRenderer::new(&render_state.device, WINDOW_SAMPLES),
+            renderer: FaceRenderer::new(
+                &render_state.device,
+                window_samples(render_state.adapter.get_info().device_type),
+            ),
             target: None,
             texture: None,
             stages: [None, None],
@@ -187,5 +201,22 @@ fn steer(camera: &mut OrbitCamera, response: &egui::Response, ui: &egui::Ui) {
     if response.double_clicked() {
         camera.yaw = 0.0;
         camera.pitch = 0.0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn software_rasterizers_draw_one_sample_per_pixel() {
+        assert_eq!(window_samples(wgpu::DeviceType::Cpu), 1);
+        for gpu in [
+            wgpu::DeviceType::DiscreteGpu,
+            wgpu::DeviceType::IntegratedGpu,
+            wgpu::DeviceType::VirtualGpu,
+        ] {
+            assert_eq!(window_samples(gpu), WINDOW_SAMPLES);
+        }
     }
 }
