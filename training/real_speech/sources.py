@@ -38,6 +38,22 @@ ARCHIVES = {
                             "2be3ea287d83299d143815fa804f11179a75b7affd4a758b98b55f5afc18a35d"),
     "asterisk_text": Archive("debian", "asterisk-core-sounds-en", "1.6.1-1", "asterisk-core-sounds-en_1.6.1-1_all.deb",
                              "973e797d28e37fa6ca3c0a9d6fa717e77cf1268ae916bf09fd3503113cdffa50"),
+    # Unlabelled speech of other speakers and languages (facetalk_train.distill_whisper); CC-BY-SA-3.0
+    "asterisk_es_wav": Archive("debian", "asterisk-core-sounds-es-wav", "1.6.1-1",
+                               "asterisk-core-sounds-es-wav_1.6.1-1_all.deb",
+                               "9283a09a6d56fccdcc2bcfe86c48f0f844289cfbd46a3184d8785a6f7f569903"),
+    "asterisk_fr_wav": Archive("debian", "asterisk-core-sounds-fr-wav", "1.6.1-1",
+                               "asterisk-core-sounds-fr-wav_1.6.1-1_all.deb",
+                               "8d4e1bc32ed5ba7fbda40841ca1825ed20cc6232724a473c90f8bb0e53e6073e"),
+    "asterisk_it_wav": Archive("debian", "asterisk-core-sounds-it-wav", "1.6.1-1",
+                               "asterisk-core-sounds-it-wav_1.6.1-1_all.deb",
+                               "5a26638089e134b8ac39363fe249c5c93c50cd8bfdc9b2499ae61ec4a35e2fcb"),
+    "asterisk_ru_wav": Archive("debian", "asterisk-core-sounds-ru-wav", "1.6.1-1",
+                               "asterisk-core-sounds-ru-wav_1.6.1-1_all.deb",
+                               "ccbfaebfa450b7a9ddf644ae0f3d1e9017d5df7c0aebe816e946345589d38201"),
+    "asterisk_it_menardi_wav": Archive("debian", "asterisk-prompt-it-menardi-wav", "1:1.4.22+mm20110907-3.1",
+                                       "asterisk-prompt-it-menardi-wav_1%3a1.4.22+mm20110907-3.1_all.deb",
+                                       "3094530d98f8758ac275572d59624c41f60969fef883f34f4886d144f3dfeb21"),
 }
 
 

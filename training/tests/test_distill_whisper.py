@@ -1,0 +1,101 @@
+"""Streaming distillation of the Whisper front end (facetalk_train.distill_whisper): windows, which
+recordings are read, who learns, that distillation moves the student towards the teacher, and the
+files it writes."""
+
+import io
+import json
+import subprocess
+import tarfile
+
+import numpy as np
+import pytest
+import torch
+
+from facetalk_train import distill_whisper as dw
+from facetalk_train import whisper as fw
+from test_whisper import signal, tiny_config, tiny_encoder
+
+
+def test_pack_cuts_clips_in_order_into_whole_windows():
+    rate = fw.SAMPLE_RATE
+    clips = [np.full(rate, 1.0, np.float32), np.full(2 * rate, 2.0, np.float32), np.full(rate // 2, 3.0, np.float32)]
+    windows = dw.pack(clips, seconds=1.5)
+    assert [len(w) for w in windows] == [int(1.5 * rate)] * 2 + [rate // 2]
+    assert np.array_equal(np.concatenate(windows), np.concatenate(clips))
+    # a tail shorter than a third of a window is dropped
+    assert [len(w) for w in dw.pack(clips[:2], seconds=2.5)] == [int(2.5 * rate)]
+    assert dw.pack([], seconds=1.0) == []
+
+
+def wav_bytes(seconds, rate=8000):
+    out = subprocess.run(["sox", "-n", "-r", str(rate), "-b", "16", "-c", "1", "-t", "wav", "-", "synth",
+                          str(seconds), "sine", "300"], capture_output=True, check=True).stdout
+    return out
+
+
+def test_archive_clips_reads_the_folder_in_order_and_leaves_out_validation_recordings():
+    source = dw.UnlabelledSource("x", "some_archive", "sounds/x", "speaker", "licence")
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w") as tar:
+        for name, seconds in (("./sounds/x/b.wav", 0.2), ("./sounds/x/a.wav", 0.1), ("./sounds/x/held.wav", 0.3),
+                              ("./sounds/y/other.wav", 0.4), ("./sounds/x/notes.txt", 0.0)):
+            data = wav_bytes(seconds) if name.endswith(".wav") else b"text"
+            info = tarfile.TarInfo(name)
+            info.size = len(data)
+            tar.addfile(info, io.BytesIO(data))
+    buf.seek(0)
+    with tarfile.open(fileobj=buf) as tar:
+        clips = dw.archive_clips(tar, source, {("some_archive", "sounds/x/held.wav")})
+    # a.wav then b.wav, resampled to 16 kHz; held.wav, the other folder and the text file are not read
+    assert [len(c) for c in clips] == [int(0.1 * fw.SAMPLE_RATE), int(0.2 * fw.SAMPLE_RATE)]
+
+
+def test_the_validation_recordings_are_never_distilled_on():
+    sources = {s.archive for s in dw.UNLABELLED_SOURCES}
+    assert "asterisk_wav" not in sources  # Allison Smith's prompts: the selection split's speaker
+    assert all((r.archive, r.audio) in dw.validation_members() for r in dw.RECORDINGS)
+
+
+def test_the_teacher_sees_the_whole_window_and_only_the_students_blocks_learn():
+    enc = tiny_encoder()
+    teacher, student = dw.load_encoders(enc.state_dict(), tiny_config())
+    assert teacher.cfg.left_context is None and teacher.cfg.lookahead_frames is None
+    assert (student.cfg.left_context, student.cfg.lookahead_frames) == (5, 1)
+    assert not any(p.requires_grad for p in teacher.parameters())
+    learns = {n for n, p in student.named_parameters() if p.requires_grad}
+    assert learns and all(n.startswith(("blocks.", "ln_post.")) for n in learns)
+    assert "conv1.weight" not in learns
+
+
+def test_distillation_moves_the_banded_student_towards_the_full_window():
+    torch.manual_seed(0)
+    teacher, student = dw.load_encoders(tiny_encoder().state_dict(), tiny_config())
+    windows = [signal(0.6, seed=i).numpy() for i in range(3)]
+    mel = dw.mels(windows, student.mel_filters)
+    target = dw.targets(teacher, mel)
+    before = dw.distance(student, mel, target)
+    assert before["relative_mse"] > 0.01  # the band changes the hidden states
+    history = dw.distill(student, mel, target, steps=100, lr=3e-3, seed=0, log=lambda _: None)
+    after = dw.distance(student, mel, target)
+    assert after["relative_mse"] < 0.8 * before["relative_mse"]
+    assert after["cosine"] > before["cosine"]
+    assert history[-1]["step"] == 100
+
+
+def test_the_student_is_written_in_float16_values_and_loads_as_a_front_end(tmp_path):
+    _, student = dw.load_encoders(tiny_encoder().state_dict(), tiny_config())
+    out = tmp_path / "w" / "student.safetensors"
+    dw.save_student(student, out, {"steps": 0})
+    state = fw.read_weights(str(out))
+    for name, value in student.state_dict().items():
+        assert torch.equal(state[name], value.to(torch.float16).to(torch.float32)), name
+    loaded = fw.WhisperEncoder.load(tiny_config(weights=str(out)))
+    x = signal(0.5).numpy()
+    assert loaded.features(x).shape == (fw.num_frames(len(x)), 16)
+    assert json.loads(out.with_suffix(".json").read_text()) == {"steps": 0}
+    assert sorted(p.name for p in out.parent.iterdir()) == ["student.json", "student.safetensors"]
+
+
+def test_undecodable_audio_is_an_error_naming_the_format():
+    with pytest.raises(ValueError, match="wav"):
+        dw.decode(b"not a wav file at all", ".wav")
