@@ -9,6 +9,9 @@ part in the choice.
         --rig CORPUS/rig.npz [--regions assets/face/regions.json] [--data training/data/real_speech] \\
         [--results training/results/selection.json] [--selection-source "pocketsphinx tests"]
 
+``--run`` may be given more than once: the rule then chooses among the checkpoints of all the runs
+(labelled ``RUN/STEP``), e.g. between a run's chosen step and the interpolations made from it.
+
 ``--selection-source`` (repeatable) narrows the selection split to some of its sources, for a
 model trained on the others (e.g. on the Asterisk prompts of Allison Smith); the test split stays
 the same.
@@ -37,32 +40,34 @@ def worst_class(overall: dict) -> float:
     return min(overall.get(c) or 0.0 for c in CLASSES)
 
 
-def checkpoints(run: Path) -> list[tuple[str, Path]]:
-    """``(label, path)`` of the run's kept checkpoints, by step (or interpolation weight)."""
+def checkpoints(run: Path, prefix: str = "") -> list[tuple[str, Path]]:
+    """``(prefix + label, path)`` of the run's kept checkpoints, by step (or interpolation weight)."""
     found = []
     for pattern in ("step_*.pt", "alpha_*.pt"):  # alpha_*: facetalk_train.interpolate
         for path in sorted(run.glob(pattern), key=lambda p: int(re.findall(r"\d+", p.stem)[0])):
-            found.append((path.stem, path))
+            found.append((prefix + path.stem, path))
     for name in ("best", "checkpoint"):
         if (run / f"{name}.pt").exists():
-            found.append((name, run / f"{name}.pt"))
+            found.append((prefix + name, run / f"{name}.pt"))
     if not found:
         raise FileNotFoundError(f"{run}: no checkpoints (step_*.pt, best.pt, checkpoint.pt)")
     return found
 
 
-def select(run: Path, data: Path, rig: Rig, regions: dict,
+def select(runs: list[Path], data: Path, rig: Rig, regions: dict,
            selection_sources=SELECTION_SOURCES) -> tuple[str, Path, dict]:
-    """``(label, checkpoint, {label: selection-split overall})`` of the chosen checkpoint."""
+    """``(label, checkpoint, {label: selection-split overall})`` of the chosen checkpoint among
+    those of ``runs``."""
     scores = {}
+    found = [c for run in runs for c in checkpoints(run, f"{run.name}/" if len(runs) > 1 else "")]
     with tempfile.TemporaryDirectory() as tmp:
-        for label, path in checkpoints(run):
-            exported = export_checkpoint(path, Path(tmp) / label)
+        for i, (label, path) in enumerate(found):
+            exported = export_checkpoint(path, Path(tmp) / str(i))
             r = validate({label: exported}, data, rig, regions, split="selection",
                          selection_sources=selection_sources)
             step = json.loads((exported / "model.json").read_text())["training"]["steps"]
             scores[label] = {"checkpoint": str(path), "step": step, **r["systems"][label]["overall"]}
-            print(f"{label:12s} step {scores[label]['step']}: " + "  ".join(
+            print(f"{label:24s} step {scores[label]['step']}: " + "  ".join(
                 f"{c} {100 * (scores[label][c] or 0):.1f}%" for c in CLASSES))
     best = max(scores, key=lambda k: (worst_class(scores[k]), scores[k]["step"] or 0))
     return best, Path(scores[best]["checkpoint"]), scores
@@ -70,7 +75,8 @@ def select(run: Path, data: Path, rig: Rig, regions: dict,
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--run", type=Path, required=True, help="a stage-2 output directory")
+    p.add_argument("--run", type=Path, action="append", required=True,
+                   help="a stage-2 output directory (repeat to choose among several)")
     p.add_argument("--out", type=Path, required=True, help="where the chosen checkpoint is exported")
     p.add_argument("--rig", type=Path, required=True)
     p.add_argument("--regions", type=Path, default=REPO / "assets/face/regions.json")
@@ -92,7 +98,7 @@ def main(argv=None):
         test = validate({label: a.out}, a.data, rig, regions, split="test", by_file=True)
     except (OSError, ValueError, KeyError) as e:
         raise SystemExit(f"select_real: {e}") from e
-    result = {"run": str(a.run), "chosen": label, "rule": "max over checkpoints of the worst class on the selection split",
+    result = {"run": str(a.run[0]) if len(a.run) == 1 else [str(r) for r in a.run], "chosen": label, "rule": "max over checkpoints of the worst class on the selection split",
               "selection_sources": list(sources),
               "selection": scores, "test": test["systems"][label], "settings": test["settings"]}
     a.results.parent.mkdir(parents=True, exist_ok=True)
