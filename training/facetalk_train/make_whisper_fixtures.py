@@ -7,10 +7,12 @@ package) on a real recording, for the Rust port of ``whisper.py`` (``crates/infe
   padded to 30 s (``pad_or_trim``), ``[3000, 80]``, whose frames ``H ..`` see only the padding's
   zeros and are all equal to ``mel_tail`` (checked here);
   ``hidden [F, 384]`` and ``hidden_frames [F]`` (as floats): the reference ``AudioEncoder(80, 1500,
-  384, 6, 4)`` with the ``tiny.en`` weights (``training/data/whisper/tiny_en.safetensors``, from
-  ``python -m facetalk_train.whisper convert``) on that mel, at the frames ``hidden_frames`` (the
-  first 160, then every 8th);
-- ``io.json``: the sizes, the weights' sha256 and the tolerances.
+  384, 6, 4)`` with the weights of the shipped model's front end (``--weights``, a
+  ``WhisperConfig.weights`` spec; default ``assets/model/model.safetensors#frontend.whisper.``:
+  ``tiny.en`` distilled for streaming) on that mel, at the frames ``hidden_frames`` (the first 160,
+  then every 8th);
+- ``io.json``: the sizes, the sha256 of the encoder's tensors (names and float32 bytes, in name
+  order) and the tolerances.
 
 Deterministic: ``python -m facetalk_train.make_whisper_fixtures``.
 """
@@ -23,13 +25,14 @@ import json
 from pathlib import Path
 
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
 
 from .data import load_audio
+from .whisper import read_weights
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "tests" / "fixtures" / "whisper"
-WEIGHTS = ROOT / "training" / "data" / "whisper" / "tiny_en.safetensors"
+WEIGHTS = f"{ROOT / 'assets' / 'model' / 'model.safetensors'}#frontend.whisper."
 AUDIO = ROOT / "assets" / "samples" / "hello.wav"
 FIRST_FRAMES, STRIDE = 160, 8
 
@@ -40,7 +43,7 @@ def main():
     from whisper.model import AudioEncoder
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--weights", type=Path, default=WEIGHTS)
+    parser.add_argument("--weights", default=WEIGHTS, help="FILE or FILE#PREFIX (default: the shipped model's)")
     parser.add_argument("--audio", type=Path, default=AUDIO)
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args()
@@ -53,7 +56,10 @@ def main():
     tail = mel[head]
     assert torch.equal(mel[head:], tail.expand_as(mel[head:])), "frames past the audio differ"
 
-    state = {k: v for k, v in load_file(str(args.weights)).items() if k != "mel_filters"}
+    state = {k: v for k, v in read_weights(args.weights).items() if k != "mel_filters"}
+    digest = hashlib.sha256()
+    for name in sorted(state):
+        digest.update(name.encode() + b"\0" + state[name].contiguous().numpy().tobytes())
     encoder = AudioEncoder(80, 1500, 384, 6, 4)
     encoder.load_state_dict(state, strict=True)
     encoder.eval()
@@ -75,7 +81,8 @@ def main():
         "mel_frames": mel.shape[0],
         "mel_head_frames": head,
         "encoder_frames": hidden.shape[0],
-        "weights_sha256": hashlib.sha256(args.weights.read_bytes()).hexdigest(),
+        "weights": Path(args.weights.partition("#")[0]).name + "#" + args.weights.partition("#")[2],
+        "weights_sha256": digest.hexdigest(),
         "reference": f"openai-whisper {whisper.__version__}: audio.log_mel_spectrogram(audio.pad_or_trim(x)), "
                      "model.AudioEncoder(80, 1500, 384, 6, 4)",
         # hidden: the Rust kernels sum each product as one chain in input order (batch-invariant,

@@ -2,7 +2,8 @@
 //!
 //! - against the reference implementation (`openai-whisper`, `tests/fixtures/whisper/`, written
 //!   by `python -m facetalk_train.make_whisper_fixtures`): the log-mel of a real recording padded
-//!   to 30 s, and the hidden states of `tiny.en` on it with an unbounded band;
+//!   to 30 s, and the hidden states of the shipped front end (`tiny.en` distilled for streaming)
+//!   on it with an unbounded band;
 //! - against `whisper.py` on the random front end of `tests/fixtures/model/tiny_whisper_two_stage`
 //!   (`make_parity_fixtures.py`): the causal log-mel and the banded hidden states, offline and
 //!   streamed in any chunks (identical to the bit), each hidden state emitted exactly when the
@@ -18,13 +19,10 @@ use facetalk::models::two_stage::whisper::{WhisperConfig, WhisperEncoder, Whispe
 use facetalk_core::{Tensor, Weights};
 use serde_json::Value;
 
-/// The shipped model, whose weights hold a Whisper front end under [`MODEL_PREFIX`] once the
-/// default model is a Whisper one.
+/// The shipped model, whose weights hold its Whisper front end under [`MODEL_PREFIX`].
 const MODEL_WEIGHTS: &str = "assets/model/model.safetensors";
 /// The prefix of the front end's tensors in an exported model.
 const MODEL_PREFIX: &str = "frontend.whisper";
-/// `tiny.en` as `python -m facetalk_train.whisper convert` writes it (not committed).
-const CONVERTED_WEIGHTS: &str = "training/data/whisper/tiny_en.safetensors";
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -34,27 +32,15 @@ fn json(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
-/// The real `tiny.en` weights and their prefix: the shipped model's if it has them, else the
-/// converted file. Fails when neither is there: the reference test must never pass unchecked.
-fn tiny_en_weights() -> (Weights, &'static str) {
-    let shipped = root().join(MODEL_WEIGHTS);
-    if let Ok(w) = Weights::open(&shipped)
-        && w.contains(&format!("{MODEL_PREFIX}.conv1.weight"))
-    {
-        return (w, MODEL_PREFIX);
-    }
-    eprintln!(
-        "{MODEL_WEIGHTS} holds no Whisper front end ({MODEL_PREFIX}.*): reading {CONVERTED_WEIGHTS}"
+/// The shipped front end's weights (`tiny.en` distilled for streaming), which the reference
+/// fixture was computed with.
+fn shipped_weights() -> Weights {
+    let w = Weights::open(root().join(MODEL_WEIGHTS)).unwrap();
+    assert!(
+        w.contains(&format!("{MODEL_PREFIX}.conv1.weight")),
+        "{MODEL_WEIGHTS} holds no Whisper front end ({MODEL_PREFIX}.*)"
     );
-    let converted = root().join(CONVERTED_WEIGHTS);
-    match Weights::open(&converted) {
-        Ok(w) => (w, ""),
-        Err(e) => panic!(
-            "no tiny.en weights: neither {MODEL_WEIGHTS} (under {MODEL_PREFIX}.) nor \
-             {CONVERTED_WEIGHTS} ({e}; write it with `python -m facetalk_train.whisper convert \
-             --out {CONVERTED_WEIGHTS}`)"
-        ),
-    }
+    w
 }
 
 fn max_abs(a: &[f32], b: &[f32]) -> f32 {
@@ -66,18 +52,18 @@ fn max_abs(a: &[f32], b: &[f32]) -> f32 {
 }
 
 #[test]
-fn tiny_en_matches_the_reference_implementation() {
+fn the_shipped_front_end_matches_the_reference_implementation() {
     let dir = root().join("tests/fixtures/whisper");
     let meta = json(&dir.join("io.json"));
     let io = Weights::open(dir.join("io.safetensors")).unwrap();
     let tol = |k: &str| meta["tolerance"][k].as_f64().unwrap() as f32;
-    let (weights, prefix) = tiny_en_weights();
+    let weights = shipped_weights();
     let cfg = WhisperConfig {
         left_context: None,
         lookahead_frames: None,
         ..WhisperConfig::default()
     };
-    let encoder = WhisperEncoder::load(&weights.prefix(prefix), &cfg).unwrap();
+    let encoder = WhisperEncoder::load(&weights.prefix(MODEL_PREFIX), &cfg).unwrap();
 
     // The reference mel of the audio padded to 30 s: the frames past the audio are all `mel_tail`.
     let head = io.get_any_shape("mel_head").unwrap();
