@@ -1,7 +1,7 @@
 """Streaming distillation of the Whisper front end: the banded encoder learns to match the full one.
 
     python -m facetalk_train.distill_whisper --out training/data/whisper/tiny_en_stream.safetensors \\
-        [--corpus training/data/corpus] [--steps 600]
+        [--corpus training/data/corpus] [--steps 900] [--lr 2e-4]
 
 Whisper was trained to attend a whole 30 s window; the streaming front end (``whisper.py``) lets each
 layer see only ``left_context`` past and ``lookahead_frames`` future frames, which moves its hidden
@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from training.real_speech.fetch import download, open_archive
+from training.real_speech.fetch import SourceMissing, download, open_archive
 from training.real_speech.sources import ARCHIVES, RECORDINGS
 
 from .whisper import SAMPLE_RATE, WhisperConfig, WhisperEncoder, log_mel, read_weights
@@ -229,8 +229,8 @@ def main(argv=None) -> int:
     ap.add_argument("--downloads", type=Path, default=DEFAULT_DOWNLOADS)
     ap.add_argument("--held-out-windows", type=int, default=HELD_OUT_WINDOWS,
                     help="windows at the end of each real source kept out (the reported distance)")
-    ap.add_argument("--steps", type=int, default=600)
-    ap.add_argument("--lr", type=float, default=1e-4)
+    ap.add_argument("--steps", type=int, default=900)
+    ap.add_argument("--lr", type=float, default=2e-4)
     ap.add_argument("--left-context", type=int, default=100)
     ap.add_argument("--lookahead-frames", type=int, default=1)
     ap.add_argument("--seed", type=int, default=1)
@@ -239,10 +239,14 @@ def main(argv=None) -> int:
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
     cfg = WhisperConfig(left_context=args.left_context, lookahead_frames=args.lookahead_frames, weights=args.weights)
-    teacher, student = load_encoders(read_weights(args.weights), cfg)
+    try:
+        teacher, student = load_encoders(read_weights(args.weights), cfg)
+        real = [(source, pack(source_clips(source, args.downloads))) for source in UNLABELLED_SOURCES]
+        corpus = None if args.corpus is None else pack(corpus_clips(args.corpus, 60.0 * args.corpus_minutes, args.seed))
+    except (OSError, ValueError, KeyError, RuntimeError, SourceMissing) as e:
+        raise SystemExit(f"distill_whisper: {e}") from e
     train_windows, held_windows, sources = [], [], []
-    for source in UNLABELLED_SOURCES:
-        windows = pack(source_clips(source, args.downloads))
+    for source, windows in real:
         cut = max(0, len(windows) - args.held_out_windows)
         train_windows.extend(windows[:cut])
         held_windows.extend(windows[cut:])
@@ -250,11 +254,10 @@ def main(argv=None) -> int:
                         "archive": ARCHIVES[source.archive].filename, "sha256": ARCHIVES[source.archive].sha256,
                         "windows": len(windows), "held_out_windows": len(windows) - cut})
         print(f"{source.name}: {len(windows)} windows of {WINDOW_SECONDS:g} s", flush=True)
-    if args.corpus is not None:
-        windows = pack(corpus_clips(args.corpus, 60.0 * args.corpus_minutes, args.seed))
-        train_windows.extend(windows)
-        sources.append({"name": "synthetic corpus (train split)", "root": str(args.corpus), "windows": len(windows)})
-        print(f"corpus: {len(windows)} windows", flush=True)
+    if corpus is not None:
+        train_windows.extend(corpus)
+        sources.append({"name": "synthetic corpus (train split)", "root": str(args.corpus), "windows": len(corpus)})
+        print(f"corpus: {len(corpus)} windows", flush=True)
     train_mel, held_mel = mels(train_windows, student.mel_filters), mels(held_windows, student.mel_filters)
     train_target, held_target = targets(teacher, train_mel), targets(teacher, held_mel)
     before = distance(student, held_mel, held_target)
