@@ -67,5 +67,9 @@ def test_the_default_model_case_is_reproduced(tmp_path):
     assert_close_json(json.loads((fresh / "io.json").read_text()), json.loads((committed / "io.json").read_text()))
     a, b = load_file(committed / "io.safetensors"), load_file(fresh / "io.safetensors")
     assert a.keys() == b.keys()
+    # The Whisper encoder's hidden states (values up to ~10) come out of PyTorch's CPU kernels up
+    # to 3.3e-5 apart on AVX2 and AVX-512 machines (measured on 2026-12-22 against the fixture
+    # written on an AVX-512 one), and the intermediates after it carry that; 1e-4 is the
+    # tolerance the Rust parity test holds them to. A changed model moves them by far more.
     for k in a:
-        assert torch.allclose(a[k], b[k], atol=1e-5, rtol=1e-5), k
+        assert torch.allclose(a[k], b[k], atol=1e-4, rtol=1e-5), k
