@@ -8,9 +8,9 @@ package) on a real recording, for the Rust port of ``whisper.py`` (``crates/infe
   zeros and are all equal to ``mel_tail`` (checked here);
   ``hidden [F, 384]`` and ``hidden_frames [F]`` (as floats): the reference ``AudioEncoder(80, 1500,
   384, 6, 4)`` with the weights of the shipped model's front end (``--weights``, a
-  ``WhisperConfig.weights`` spec; default ``assets/model/model.safetensors#frontend.whisper.``:
-  ``tiny.en`` distilled for streaming) on that mel, at the frames ``hidden_frames`` (the first 160,
-  then every 8th);
+  ``WhisperConfig.weights`` spec; default ``assets/model/model.safetensors#frontend.whisper.``,
+  so the fixture follows whatever encoder ships) on that mel, at the frames ``hidden_frames`` (the
+  first 160, then every 8th);
 - ``io.json``: the sizes, the sha256 of the encoder's tensors (names and float32 bytes, in name
   order) and the tolerances.
 

@@ -2,8 +2,8 @@
 //!
 //! - against the reference implementation (`openai-whisper`, `tests/fixtures/whisper/`, written
 //!   by `python -m facetalk_train.make_whisper_fixtures`): the log-mel of a real recording padded
-//!   to 30 s, and the hidden states of the shipped front end (`tiny.en` distilled for streaming)
-//!   on it with an unbounded band;
+//!   to 30 s, and the hidden states of the shipped front end's weights (`tiny.en`) on it with an
+//!   unbounded band;
 //! - against `whisper.py` on the random front end of `tests/fixtures/model/tiny_whisper_two_stage`
 //!   (`make_parity_fixtures.py`): the causal log-mel and the banded hidden states, offline and
 //!   streamed in any chunks (identical to the bit), each hidden state emitted exactly when the
@@ -32,8 +32,7 @@ fn json(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
-/// The shipped front end's weights (`tiny.en` distilled for streaming), which the reference
-/// fixture was computed with.
+/// The shipped front end's weights, which the reference fixture was computed with.
 fn shipped_weights() -> Weights {
     let w = Weights::open(root().join(MODEL_WEIGHTS)).unwrap();
     assert!(
