@@ -39,7 +39,7 @@ import numpy as np
 import torch
 
 from training.real_speech.fetch import SourceMissing, download, open_archive
-from training.real_speech.sources import ARCHIVES, RECORDINGS
+from training.real_speech.sources import ARCHIVES, validation_members
 
 from .whisper import SAMPLE_RATE, WhisperConfig, WhisperEncoder, log_mel, read_weights
 
@@ -71,11 +71,6 @@ UNLABELLED_SOURCES = (
 # Not Allison Smith's prompt sets (the English, Spanish and Italian core sounds): her English
 # prompts are in the real-speech selection split, whose speakers no part of the model may train on.
 HELD_OUT_WINDOWS = 3  # the last windows of each real source: the distance on audio not trained on
-
-
-def validation_members() -> set[tuple[str, str]]:
-    """(archive, member) of every recording of the real-speech validation sets: never distilled on."""
-    return {(r.archive, r.audio) for r in RECORDINGS}
 
 
 def decode(data: bytes, suffix: str) -> np.ndarray:

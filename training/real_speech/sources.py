@@ -39,9 +39,6 @@ ARCHIVES = {
     "asterisk_text": Archive("debian", "asterisk-core-sounds-en", "1.6.1-1", "asterisk-core-sounds-en_1.6.1-1_all.deb",
                              "973e797d28e37fa6ca3c0a9d6fa717e77cf1268ae916bf09fd3503113cdffa50"),
     # Unlabelled speech of other speakers and languages (facetalk_train.distill_whisper); CC-BY-SA-3.0
-    "asterisk_es_wav": Archive("debian", "asterisk-core-sounds-es-wav", "1.6.1-1",
-                               "asterisk-core-sounds-es-wav_1.6.1-1_all.deb",
-                               "9283a09a6d56fccdcc2bcfe86c48f0f844289cfbd46a3184d8785a6f7f569903"),
     "asterisk_fr_wav": Archive("debian", "asterisk-core-sounds-fr-wav", "1.6.1-1",
                                "asterisk-core-sounds-fr-wav_1.6.1-1_all.deb",
                                "8d4e1bc32ed5ba7fbda40841ca1825ed20cc6232724a473c90f8bb0e53e6073e"),
@@ -166,3 +163,8 @@ RECORDINGS = [
       for key in ("basic-pbx-ivr-main", "vm-options", "demo-echotest", "vm-mailboxfull", "privacy-prompt",
                   "vm-invalid-password", "demo-congrats")],
 ]
+
+
+def validation_members() -> set[tuple[str, str]]:
+    """``(archive, member)`` of every validation recording: never trained on."""
+    return {(r.archive, r.audio) for r in RECORDINGS}

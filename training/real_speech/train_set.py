@@ -51,7 +51,7 @@ from training.corpus.voices import HELD_OUT_STYLES, STYLES
 
 from . import align
 from .fetch import Members, download, open_archive, prepare, write_text
-from .sources import ARCHIVES, ASTERISK, RECORDINGS, Recording
+from .sources import ARCHIVES, ASTERISK, Recording, validation_members
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_OUT = REPO / "training" / "data" / "real_train"
@@ -121,15 +121,10 @@ def spoken_text(text: str) -> str | None:
     return said or None
 
 
-def held_out_members() -> set[tuple[str, str]]:
-    """``(archive, member)`` of every validation recording: never trained on."""
-    return {(r.archive, r.audio) for r in RECORDINGS}
-
-
 def recordings(source: TrainSource, read: Members) -> list[Recording]:
     """The source's prompts that are speech, have audio and are not validation recordings."""
     texts = prompt_texts(gzip.decompress(read(source.text_archive, source.text_member)))
-    return select_prompts(source, texts, set(audio_members(read, source)), held_out_members())
+    return select_prompts(source, texts, set(audio_members(read, source)), validation_members())
 
 
 def select_prompts(source: TrainSource, texts: dict[str, str], members: set[str],

@@ -50,10 +50,13 @@ def test_archive_clips_reads_the_folder_in_order_and_leaves_out_validation_recor
     assert [len(c) for c in clips] == [int(0.1 * fw.SAMPLE_RATE), int(0.2 * fw.SAMPLE_RATE)]
 
 
-def test_the_validation_recordings_are_never_distilled_on():
-    sources = {s.archive for s in dw.UNLABELLED_SOURCES}
-    assert "asterisk_wav" not in sources  # Allison Smith's prompts: the selection split's speaker
-    assert all((r.archive, r.audio) in dw.validation_members() for r in dw.RECORDINGS)
+def test_no_distillation_source_holds_a_validation_recording():
+    from training.real_speech.sources import RECORDINGS
+
+    for s in dw.UNLABELLED_SOURCES:
+        assert s.archive in dw.ARCHIVES, s.name
+        held = [r.name for r in RECORDINGS if r.archive == s.archive and r.audio.startswith(s.folder + "/")]
+        assert not held, (s.name, held)  # e.g. Allison Smith's prompts: the selection split's speaker
 
 
 def test_the_teacher_sees_the_whole_window_and_only_the_students_blocks_learn():

@@ -14,7 +14,7 @@ import torch
 from training.corpus.arpabet import Segment, from_tsv, to_tsv
 from training.corpus.audio import write_wav
 from training.real_speech import train_set as ts
-from training.real_speech.sources import ASTERISK, RECORDINGS
+from training.real_speech.sources import ASTERISK, RECORDINGS, validation_members
 
 from facetalk_train import validate_real as vr
 from facetalk_train.train_stage2 import init_from
@@ -43,7 +43,7 @@ def test_validation_prompts_are_never_training_prompts():
     texts = {k: "Some words." for k in keys}
     texts["beep"] = "[a beep]"
     members = {f"{ASTERISK}/{k}.wav" for k in keys if k != "letters/b"} | {f"{ASTERISK}/letters/b.wav"}
-    recs = ts.select_prompts(ALLISON, texts, members, ts.held_out_members())
+    recs = ts.select_prompts(ALLISON, texts, members, validation_members())
     assert [r.name for r in recs] == ["real-allison_activated", "real-allison_letters-b"]
     assert all(r.audio.startswith(ASTERISK + "/") for r in recs)
     assert recs[0].transcript(None) == "some words"
