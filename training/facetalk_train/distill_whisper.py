@@ -20,6 +20,13 @@ the same way in all of them) — plus, with ``--corpus``, the training split of 
 Clips are packed in order into 30 s windows; the last windows of each real source are kept out to
 report the distance on audio the student was not trained on.
 
+Quiet (``with_quiet``): recorded prompts are nearly all speech, but a stream starts and pauses in
+silence, and the causal normalisation makes quiet stretches at a stream's start look loud. So a
+share of the windows begins with, or has in its middle, a stretch of digital silence or of low
+noise (white or brown, −90…−45 dBFS), and some windows are quiet throughout; the teacher's states
+on them are the targets as everywhere else. The held-out distance is reported on speech as it is
+and on the same windows made quiet the same way.
+
 Writes the student in the tensor names of ``convert`` (loadable by ``WhisperConfig.weights``) and
 ``OUT.json`` beside it (sources, steps, the held-out distance before and after).
 """
@@ -71,6 +78,12 @@ UNLABELLED_SOURCES = (
 # Not Allison Smith's prompt sets (the English, Spanish and Italian core sounds): her English
 # prompts are in the real-speech selection split, whose speakers no part of the model may train on.
 HELD_OUT_WINDOWS = 3  # the last windows of each real source: the distance on audio not trained on
+QUIET_LEAD_P = 0.4  # share of windows that start with a quiet stretch …
+QUIET_LEAD_S = (0.5, 8.0)  # … of this many seconds
+QUIET_GAP_P = 0.3  # share of windows with a quiet stretch replacing speech in their middle …
+QUIET_GAP_S = (0.5, 4.0)
+QUIET_ONLY_SHARE = 0.05  # windows added that are quiet throughout (a share of the speech windows)
+QUIET_DBFS = (-90.0, -45.0)  # noise level; one quiet stretch in three is digital silence
 
 
 def decode(data: bytes, suffix: str) -> np.ndarray:
@@ -124,6 +137,39 @@ def pack(clips: list[np.ndarray], seconds: float = WINDOW_SECONDS) -> list[np.nd
     audio = np.concatenate(clips) if clips else np.zeros(0, np.float32)
     windows = [audio[i:i + n] for i in range(0, len(audio), n)]
     return [w for w in windows if len(w) >= n // 3]
+
+
+def quiet(n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` samples of digital silence (p 1/3) or of white or brown noise at a level drawn from
+    ``QUIET_DBFS`` (RMS re full scale)."""
+    if rng.random() < 1 / 3:
+        return np.zeros(n, np.float32)
+    noise = rng.standard_normal(n)
+    if rng.random() < 0.5:  # brown: integrated white, its drift removed
+        noise = np.cumsum(noise)
+        noise -= np.convolve(noise, np.ones(1601) / 1601, mode="same")
+    noise /= max(float(np.sqrt(np.mean(noise ** 2))), 1e-12)
+    return (noise * 10 ** (rng.uniform(*QUIET_DBFS) / 20)).astype(np.float32)
+
+
+def with_quiet(windows: list[np.ndarray], seed: int) -> list[np.ndarray]:
+    """``windows`` with quiet stretches put in (see the module's doc), then the windows that are
+    quiet throughout appended; deterministic in ``seed``."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for w in windows:
+        w = w.copy()
+        if rng.random() < QUIET_LEAD_P:
+            k = min(len(w), int(rng.uniform(*QUIET_LEAD_S) * SAMPLE_RATE))
+            w[:k] = quiet(k, rng)
+        if rng.random() < QUIET_GAP_P:
+            k = min(len(w) // 2, int(rng.uniform(*QUIET_GAP_S) * SAMPLE_RATE))
+            at = int(rng.integers(0, len(w) - k + 1))
+            w[at:at + k] = quiet(k, rng)
+        out.append(w)
+    n = int(WINDOW_SECONDS * SAMPLE_RATE)
+    out += [quiet(n, rng) for _ in range(max(1, round(QUIET_ONLY_SHARE * len(windows))))]
+    return out
 
 
 def load_encoders(state: dict, cfg: WhisperConfig) -> tuple[WhisperEncoder, WhisperEncoder]:
@@ -228,6 +274,7 @@ def main(argv=None) -> int:
     ap.add_argument("--lr", type=float, default=2e-4)
     ap.add_argument("--left-context", type=int, default=100)
     ap.add_argument("--lookahead-frames", type=int, default=1)
+    ap.add_argument("--no-quiet", action="store_true", help="speech only: no quiet stretches or windows")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args(argv)
@@ -253,15 +300,23 @@ def main(argv=None) -> int:
         train_windows.extend(corpus)
         sources.append({"name": "synthetic corpus (train split)", "root": str(args.corpus), "windows": len(corpus)})
         print(f"corpus: {len(corpus)} windows", flush=True)
+    if not args.no_quiet:
+        train_windows = with_quiet(train_windows, args.seed)
+    quiet_windows = with_quiet(held_windows, args.seed + 1)
     train_mel, held_mel = mels(train_windows, student.mel_filters), mels(held_windows, student.mel_filters)
-    train_target, held_target = targets(teacher, train_mel), targets(teacher, held_mel)
-    before = distance(student, held_mel, held_target)
+    quiet_mel = mels(quiet_windows, student.mel_filters)
+    train_target = targets(teacher, train_mel)
+    held_target, quiet_target = targets(teacher, held_mel), targets(teacher, quiet_mel)
+    before = {"speech": distance(student, held_mel, held_target), "quiet": distance(student, quiet_mel, quiet_target)}
     print(json.dumps({"held_out_before": before}), flush=True)
     history = distill(student, train_mel, train_target, args.steps, args.lr, args.seed,
                       held_out=(held_mel, held_target))
-    after = distance(student, held_mel, held_target)
+    after = {"speech": distance(student, held_mel, held_target), "quiet": distance(student, quiet_mel, quiet_target)}
     info = {"teacher": args.weights, "band": {"left_context": args.left_context, "lookahead_frames": args.lookahead_frames},
             "steps": args.steps, "lr": args.lr, "seed": args.seed, "window_seconds": WINDOW_SECONDS,
+            "quiet": None if args.no_quiet else {
+                "lead_p": QUIET_LEAD_P, "lead_s": QUIET_LEAD_S, "gap_p": QUIET_GAP_P, "gap_s": QUIET_GAP_S,
+                "quiet_only_share": QUIET_ONLY_SHARE, "dbfs": QUIET_DBFS, "windows": len(train_windows)},
             "sources": sources, "held_out": {"before": before, "after": after}, "history": history}
     save_student(student.eval(), args.out, info)
     print(json.dumps({"held_out_after": after, "out": str(args.out)}), flush=True)

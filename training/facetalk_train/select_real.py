@@ -1,8 +1,8 @@
 """Checkpoint selection on real speech: every kept checkpoint of a stage-2 run (``step_<N>.pt``,
 ``best.pt``, ``checkpoint.pt``; train with ``--set train.keep_checkpoints=true``) is exported and
 scored by ``validate_real`` on the recordings of the ``selection`` split only; the one whose worst
-class (bilabial closure, open-vowel opening, pause rest) is highest wins, ties going to the
-later step. It is exported to ``--out`` and scored on the held-out ``test`` split, which played no
+class (bilabial closure, open-vowel opening, pause rest, rest in quiet: ``validate_real.quiet_rest``)
+is highest wins, ties going to the later step. It is exported to ``--out`` and scored on the held-out ``test`` split, which played no
 part in the choice.
 
     python -m facetalk_train.select_real --run training/out/two_stage_whisper --out EXPORT_DIR \\
@@ -32,7 +32,7 @@ from .evaluate import Rig
 from .export import export_checkpoint
 from .validate_real import DEFAULT_DATA, REPO, SELECTION_SOURCES, validate
 
-CLASSES = ("bilabial_closure", "open_vowel_opening", "pause_rest")
+CLASSES = ("bilabial_closure", "open_vowel_opening", "pause_rest", "quiet_rest")
 
 
 def worst_class(overall: dict) -> float:

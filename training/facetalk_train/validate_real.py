@@ -16,6 +16,11 @@ measures in millimetres, with the lip gap of ``evaluate.lip_gap``:
 - ``pause_rest``: the share of pause frames at rest (gap ≤ 2 mm and jawOpen ≤ 0.1; vertex systems:
   the gap alone). Pauses are silences of at least 150 ms anywhere in the recording; their first
   100 ms (relaxation) are left out. ``pause_jaw_open``: the mean jawOpen over those frames.
+- ``quiet_rest``: the same rest test on quiet no recording has (``quiet_rest``): 2 s of digital
+  silence, and of white noise at −60 and −80 dBFS, from the start of a stream (where the causal
+  normalisation has heard nothing louder), and 2 s of digital silence after the split's first
+  recording (its first 100 ms left out); the share of all those frames at rest, and per case the
+  share and the largest jawOpen (``quiet``).
 
 The thresholds on the default head: at rest the gap is 0.04 mm; jawOpen alone at 0.1 / 0.28 / 1
 opens it 2.1 / 6 / 17.4 mm (34 mm at the midline). The phone animator that made the training
@@ -43,6 +48,7 @@ import torch
 from .arkit import ARKIT_NAMES, JAW_OPEN
 from .data import load_audio
 from .evaluate import BILABIALS, Rig, closure_hits, lip_gap, phone_events
+from .features import SAMPLE_RATE
 from .export import load_exported
 from .inference import animate
 
@@ -52,6 +58,8 @@ REST_GAP_MM = 2.0
 REST_JAW = 0.1
 PAUSE_MIN_S = 0.15
 PAUSE_SKIP_S = 0.1
+QUIET_SECONDS = 2.0
+QUIET_NOISE_DBFS = (-60.0, -80.0)
 # Checkpoints are chosen on these sources' recordings (``--split selection``); the rest, other
 # speakers, is the held-out test (``--split test``). No real recording is ever trained on.
 SELECTION_SOURCES = ("Asterisk (Allison Smith)", "pocketsphinx tests")
@@ -115,14 +123,46 @@ def measure(gap: np.ndarray, jaw: np.ndarray | None, phones, fps: int, closure_m
         if phone.lower() == "sil" and end - start >= PAUSE_MIN_S:
             frames += range(int(np.ceil((start + PAUSE_SKIP_S) * fps - 1e-9)), min(t, int(np.ceil(end * fps - 1e-9))))
     frames = np.asarray(frames, dtype=int)
-    rest = gap[frames] <= REST_GAP_MM
-    if jaw is not None:
-        rest &= jaw[frames] <= REST_JAW
+    rest = at_rest(gap[frames], None if jaw is None else jaw[frames])
     return {"closures": closure_hits(gap, bilabials, closure_mm, TOLERANCE_FRAMES),
             "closures_by_phone": {p.upper(): closure_hits(gap, events({p}), closure_mm, TOLERANCE_FRAMES)
                                   for p in sorted(BILABIALS)},
             "vowels": vowels, "rest": rest.tolist(),
             "pause_jaw": None if jaw is None else jaw[frames].tolist()}
+
+
+def at_rest(gap: np.ndarray, jaw: np.ndarray | None) -> np.ndarray:
+    """Frames at rest: gap ≤ ``REST_GAP_MM`` and (ARKit systems) jawOpen ≤ ``REST_JAW``."""
+    rest = gap <= REST_GAP_MM
+    return rest & (jaw <= REST_JAW) if jaw is not None else rest
+
+
+def quiet_cases(speech: np.ndarray, rate: int) -> dict[str, tuple[np.ndarray, int]]:
+    """``{case: (audio, first frame second measured)}``: the quiet stretches of ``quiet_rest``
+    (noise from a fixed seed)."""
+    n = int(QUIET_SECONDS * rate)
+    rng = np.random.default_rng(0)
+    cases = {"digital silence": (np.zeros(n, np.float32), 0.0)}
+    for dbfs in QUIET_NOISE_DBFS:
+        cases[f"white noise {dbfs:g} dBFS"] = ((rng.standard_normal(n) * 10 ** (dbfs / 20)).astype(np.float32), 0.0)
+    cases["digital silence after speech"] = (np.concatenate([speech, np.zeros(n, np.float32)]),
+                                             len(speech) / rate + PAUSE_SKIP_S)
+    return cases
+
+
+def quiet_rest(model, config: dict, style: int, rig: Rig, regions: dict, speech: np.ndarray,
+               unit_to_mm: float = 1000.0) -> dict:
+    """``{"rest": share of all quiet frames at rest, "cases": {case: {"frames", "rest",
+    "jaw_open_max"}}}`` over the cases of ``quiet_cases``; ``speech`` at ``SAMPLE_RATE``."""
+    cases, flags = {}, []
+    for case, (audio, from_s) in quiet_cases(speech, SAMPLE_RATE).items():
+        gap, jaw = lip_motion(animate(model, config, audio, style), config, rig, regions, unit_to_mm)
+        first = int(np.ceil(from_s * config["fps"] - 1e-9))
+        rest = at_rest(gap[first:], None if jaw is None else jaw[first:])
+        flags += rest.tolist()
+        cases[case] = {"frames": len(rest), "rest": _share(rest),
+                       "jaw_open_max": None if jaw is None else float(jaw[first:].max())}
+    return {"rest": _share(flags), "cases": cases}
 
 
 def _share(flags) -> float | None:
@@ -228,6 +268,11 @@ def validate(systems: dict, data: Path, rig: Rig, regions: dict, style: str | No
             phones = read_phones(Path(data) / entry["phones"])
             records[entry["name"]] = measure(gap, jaw, phones, config["fps"], closure_mm, open_mm)
         results["systems"][name] = grouped(records, manifest, by_file, selection_sources)
+        if manifest:
+            speech = load_audio(Path(data) / manifest[0]["audio"])
+            quiet = quiet_rest(model, config, index, rig, regions, speech, unit_to_mm)
+            results["systems"][name]["overall"]["quiet_rest"] = quiet["rest"]
+            results["systems"][name]["quiet"] = quiet
     return results
 
 
@@ -281,6 +326,8 @@ def main(argv=None):
             print(f"{name:24s} {group:28s} {_fmt(m['bilabial_closure'])} {_fmt(m['open_vowel_opening'])} "
                   f"{_fmt(m['open_vowel_gap_mm'], False)} {_fmt(m['pause_rest'])} {_fmt(m['pause_jaw_open'], False)}"
                   f"  ({m['bilabials']}/{m['open_vowels']}/{m['pause_frames']})")
+        for case, q in r.get("quiet", {}).get("cases", {}).items():
+            print(f"{name:24s} quiet: {case:30s} rest {_fmt(q['rest'])}  max jawOpen {_fmt(q['jaw_open_max'], False)}")
     print(f"wrote {a.out}")
 
 

@@ -27,6 +27,37 @@ def test_pack_cuts_clips_in_order_into_whole_windows():
     assert dw.pack([], seconds=1.0) == []
 
 
+def test_quiet_windows_put_silence_and_low_noise_in_and_add_quiet_only_windows():
+    rate = fw.SAMPLE_RATE
+    n = int(dw.WINDOW_SECONDS * rate)
+    windows = [np.full(n, 0.5, np.float32) for _ in range(60)]
+    out = dw.with_quiet(windows, seed=3)
+    assert len(out) == 60 + round(dw.QUIET_ONLY_SHARE * 60)
+    assert all(len(w) == n for w in out)
+    speech = [float(np.mean(w == 0.5)) for w in out[:60]]
+    assert all(s >= 0.5 for s in speech)  # a lead of at most 8 s and a gap of at most 4 s
+    touched = sum(s < 1.0 for s in speech)
+    assert 0.4 * 60 <= touched <= 0.8 * 60  # P(lead or gap) = 1 - 0.6 * 0.7 = 0.58
+    leads = [w for w in out[:60] if w[0] != 0.5]
+    assert leads and all(np.all(np.abs(w[:rate // 2]) < 0.5) for w in leads)  # at least 0.5 s of quiet
+    for w in out[60:]:  # quiet throughout: below −40 dBFS RMS
+        assert np.sqrt(np.mean(w.astype(np.float64) ** 2)) < 10 ** (-40 / 20)
+    assert all(np.array_equal(a, b) for a, b in zip(out, dw.with_quiet(windows, seed=3)))
+    assert np.array_equal(windows[0], np.full(n, 0.5, np.float32))  # the input is not changed
+
+
+def test_quiet_is_digital_silence_or_noise_at_the_drawn_level():
+    rng = np.random.default_rng(0)
+    levels = []
+    for _ in range(30):
+        q = dw.quiet(16000, rng).astype(np.float64)
+        levels.append(-np.inf if not q.any() else 20 * np.log10(np.sqrt(np.mean(q ** 2))))
+    silent = [x for x in levels if x == -np.inf]
+    noisy = [x for x in levels if x != -np.inf]
+    assert silent and noisy
+    assert all(dw.QUIET_DBFS[0] - 0.1 <= x <= dw.QUIET_DBFS[1] + 0.1 for x in noisy)
+
+
 def wav_bytes(seconds, rate=8000):
     out = subprocess.run(["sox", "-n", "-r", str(rate), "-b", "16", "-c", "1", "-t", "wav", "-", "synth",
                           str(seconds), "sine", "300"], capture_output=True, check=True).stdout

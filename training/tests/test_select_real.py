@@ -34,5 +34,8 @@ def test_a_run_without_checkpoints_is_an_error_naming_it(tmp_path):
 
 
 def test_the_worst_class_decides_and_a_missing_class_counts_as_zero():
-    assert worst_class({"bilabial_closure": 0.9, "open_vowel_opening": 0.7, "pause_rest": 0.95}) == 0.7
-    assert worst_class({"bilabial_closure": None, "open_vowel_opening": 0.7, "pause_rest": 0.95}) == 0.0
+    scores = {"bilabial_closure": 0.9, "open_vowel_opening": 0.7, "pause_rest": 0.95, "quiet_rest": 1.0}
+    assert worst_class(scores) == 0.7
+    assert worst_class({**scores, "quiet_rest": 0.4}) == 0.4  # a face that does not rest in silence loses
+    assert worst_class({**scores, "bilabial_closure": None}) == 0.0
+    assert worst_class({k: v for k, v in scores.items() if k != "quiet_rest"}) == 0.0

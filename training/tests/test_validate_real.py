@@ -9,7 +9,8 @@ import pytest
 from facetalk_train.arkit import JAW_OPEN
 from facetalk_train.data import write_wav
 from facetalk_train.evaluate import Rig
-from facetalk_train.validate_real import lip_motion, main, measure, summarise, validate
+from facetalk_train import validate_real
+from facetalk_train.validate_real import lip_motion, main, measure, quiet_rest, summarise, validate
 
 REPO = __import__("pathlib").Path(__file__).resolve().parents[2]
 FPS = 30
@@ -126,6 +127,7 @@ def test_run_over_a_set_with_an_exported_model(real_set):
     assert r["overall"]["pause_frames"] == 2 * PAUSE_FRAMES
     assert r["by_file"]["a"]["bilabials"] == 2 and 0.0 <= r["overall"]["pause_rest"] <= 1.0
     assert res["settings"]["styles"]["tiny"] == "style0"
+    assert 0.0 <= r["overall"]["quiet_rest"] <= 1.0 and len(r["quiet"]["cases"]) == 4
 
 
 def test_cli_writes_the_results_and_reports_bad_input(real_set, capsys):
@@ -139,3 +141,35 @@ def test_cli_writes_the_results_and_reports_bad_input(real_set, capsys):
     (real_set / "manifest.json").write_text(json.dumps([{"name": "a"}]))
     with pytest.raises(SystemExit, match="no 'source'"):
         main(argv)
+
+
+def test_quiet_rest_measures_every_quiet_case_and_fails_a_face_that_does_not_rest(monkeypatch):
+    rate, speech = 16000, np.full(16000, 0.1, np.float32)  # 1 s of "speech"
+    cases = validate_real.quiet_cases(speech, rate)
+    assert set(cases) == {"digital silence", "white noise -60 dBFS", "white noise -80 dBFS",
+                          "digital silence after speech"}
+    for case, (audio, from_s) in cases.items():
+        assert len(audio) == 2 * rate + (len(speech) if "after" in case else 0)
+        quiet = audio[int(from_s * rate):]
+        assert np.sqrt(np.mean(quiet.astype(np.float64) ** 2)) < 10 ** (-59 / 20), case
+    config = ARKIT
+
+    def face(jaw_in_quiet):  # jawOpen 0.5 while "speaking", then jaw_in_quiet
+        def animate(model, cfg, audio, style):
+            t = len(audio) * FPS // rate
+            w = np.zeros((t, 52), np.float32)
+            w[:, JAW_OPEN] = jaw_in_quiet
+            if len(audio) > 2 * rate:
+                w[: len(speech) * FPS // rate, JAW_OPEN] = 0.5
+            return w
+        return animate
+
+    monkeypatch.setattr(validate_real, "animate", face(0.0))
+    rests = quiet_rest(None, config, 0, rig(), REGIONS, speech)
+    assert rests["rest"] == 1.0
+    after = rests["cases"]["digital silence after speech"]
+    assert after["frames"] == 2 * FPS - 3 and after["jaw_open_max"] == 0.0  # its first 100 ms left out
+    assert rests["cases"]["digital silence"]["frames"] == 2 * FPS
+    monkeypatch.setattr(validate_real, "animate", face(0.25))  # 5 mm apart: not at rest
+    rests = quiet_rest(None, config, 0, rig(), REGIONS, speech)
+    assert rests["rest"] == 0.0 and rests["cases"]["white noise -80 dBFS"]["jaw_open_max"] == 0.25
