@@ -79,6 +79,10 @@ class DataConfig:
     # arkit52 + seal_fraction: stage-2 loss weight 1 + closure_weight·seal on each frame (the
     # sealed-lip frames of /p b m/ count more); 0: every frame alike (no "frame_weight" in batches)
     closure_weight: float = 0.0
+    # arkit52, training only: the share of utterances that start with a lead-in of quiet (0.5–3 s
+    # of digital silence or low noise, ``lead_in``) over their first frame held, when that frame
+    # is at rest; a stream that starts in silence must rest (0: none)
+    quiet_lead_in: float = 0.0
     needs_audio: bool = False  # keep raw samples (wav2vec2)
     needs_mel: bool = True
 
@@ -92,6 +96,43 @@ class Utterance:
     speaker: str
     style: str
     meta: dict
+
+
+# ----------------------------------------------------------------------------------------------
+# Quiet
+
+QUIET_DBFS = (-90.0, -45.0)  # the level of quiet noise (RMS re full scale)
+LEAD_IN_FRAMES = (15, 90)  # a lead-in's length in motion frames at 30 fps (0.5–3 s), a multiple of 3
+LEAD_IN_REST = 0.05  # a first frame is at rest when no jaw or mouth weight exceeds this
+
+
+def quiet(n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` samples of digital silence (p 1/3) or of white or brown noise at a level drawn from
+    ``QUIET_DBFS``."""
+    if rng.random() < 1 / 3:
+        return np.zeros(n, np.float32)
+    noise = rng.standard_normal(n)
+    if rng.random() < 0.5:  # brown: integrated white, its drift removed
+        noise = np.cumsum(noise)
+        noise -= np.convolve(noise, np.ones(1601) / 1601, mode="same")
+    noise /= max(float(np.sqrt(np.mean(noise ** 2))), 1e-12)
+    return (noise * 10 ** (rng.uniform(*QUIET_DBFS) / 20)).astype(np.float32)
+
+
+def lead_in(uid: str, share: float, motion: np.ndarray, names, fps: int, rate: int):
+    """``(quiet samples, frames)`` to put before utterance ``uid``, or None: drawn from the id
+    alone (so an utterance's features can be cached), for about ``share`` of the utterances whose
+    first motion frame is at rest (``LEAD_IN_REST`` on the jaw and mouth channels, the seal
+    fraction aside). Frames are a multiple of ``fps / gcd(fps, 10)`` so the samples are whole."""
+    rng = np.random.default_rng(int(hashlib.sha256(f"lead-in:{uid}".encode()).hexdigest()[:12], 16))
+    if rng.random() >= share or not len(motion):
+        return None
+    mouth = [i for i, n in enumerate(names) if n.startswith(("jaw", "mouth")) and n != "mouthClose"]
+    if mouth and float(np.abs(motion[0, mouth]).max()) > LEAD_IN_REST:
+        return None
+    step = fps // math.gcd(fps, 10)
+    frames = int(rng.integers(LEAD_IN_FRAMES[0] // step, LEAD_IN_FRAMES[1] // step + 1)) * step
+    return quiet(frames * rate // fps, rng), frames
 
 
 # ----------------------------------------------------------------------------------------------
@@ -405,13 +446,24 @@ class MotionDataset(torch.utils.data.Dataset):
                 item["frames"] = self.corpus.motion_frames(u.id)
             else:
                 item["motion"] = torch.from_numpy(self.corpus.load_motion(u.id))
+            lead = None
+            if self.train and self.cfg.quiet_lead_in:
+                if self.mapped_motion:
+                    raise ValueError("data.quiet_lead_in needs motion_space arkit52")
+                lead = lead_in(u.id, self.cfg.quiet_lead_in, item["motion"].numpy(), ARKIT_NAMES,
+                               self.cfg.fps, self.cfg.sample_rate)
+            if lead is not None:
+                item["motion"] = torch.cat([item["motion"][:1].expand(lead[1], -1), item["motion"]])
             if self.cfg.needs_mel or self.cfg.needs_audio:
                 audio = self.corpus.load_audio(u.id)
+                key = u.id
+                if lead is not None:
+                    audio, key = np.concatenate([lead[0], audio]), f"{u.id}-lead{lead[1]}"
                 if self.cfg.needs_mel:
                     # The Whisper front end's positions cycle every 30 s: training utterances
                     # are encoded at a phase of their own, so the adapter sees every position.
                     phase = whisper.utterance_phase(u.id) if self.train and self.frontend.type == "whisper" else 0
-                    item["mel"] = self.features(u.id, audio, phase)
+                    item["mel"] = self.features(key, audio, phase)
                 if self.cfg.needs_audio:
                     item["audio"] = torch.from_numpy(audio)
             self._cache[i] = item

@@ -48,6 +48,7 @@ import torch
 from training.real_speech.fetch import SourceMissing, download, open_archive
 from training.real_speech.sources import ARCHIVES, validation_members
 
+from .data import QUIET_DBFS, load_audio, quiet
 from .whisper import SAMPLE_RATE, WhisperConfig, WhisperEncoder, log_mel, read_weights
 
 WINDOW_SECONDS = 30.0
@@ -83,7 +84,6 @@ QUIET_LEAD_S = (0.5, 8.0)  # … of this many seconds
 QUIET_GAP_P = 0.3  # share of windows with a quiet stretch replacing speech in their middle …
 QUIET_GAP_S = (0.5, 4.0)
 QUIET_ONLY_SHARE = 0.05  # windows added that are quiet throughout (a share of the speech windows)
-QUIET_DBFS = (-90.0, -45.0)  # noise level; one quiet stretch in three is digital silence
 
 
 def decode(data: bytes, suffix: str) -> np.ndarray:
@@ -116,8 +116,6 @@ def archive_clips(tar: tarfile.TarFile, source: UnlabelledSource, excluded: set[
 def corpus_clips(root: Path, limit_seconds: float, seed: int = 1) -> list[np.ndarray]:
     """Audio of the synthetic corpus's training split, utterances in an order drawn from ``seed``
     (so every voice is in it), up to ``limit_seconds``."""
-    from .data import load_audio  # noqa: PLC0415
-
     ids = [json.loads(line)["id"] for line in (root / "manifest.jsonl").read_text().splitlines()
            if line.strip() and json.loads(line)["split"] == "train"]
     random.Random(seed).shuffle(ids)
@@ -137,19 +135,6 @@ def pack(clips: list[np.ndarray], seconds: float = WINDOW_SECONDS) -> list[np.nd
     audio = np.concatenate(clips) if clips else np.zeros(0, np.float32)
     windows = [audio[i:i + n] for i in range(0, len(audio), n)]
     return [w for w in windows if len(w) >= n // 3]
-
-
-def quiet(n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` samples of digital silence (p 1/3) or of white or brown noise at a level drawn from
-    ``QUIET_DBFS`` (RMS re full scale)."""
-    if rng.random() < 1 / 3:
-        return np.zeros(n, np.float32)
-    noise = rng.standard_normal(n)
-    if rng.random() < 0.5:  # brown: integrated white, its drift removed
-        noise = np.cumsum(noise)
-        noise -= np.convolve(noise, np.ones(1601) / 1601, mode="same")
-    noise /= max(float(np.sqrt(np.mean(noise ** 2))), 1e-12)
-    return (noise * 10 ** (rng.uniform(*QUIET_DBFS) / 20)).astype(np.float32)
 
 
 def with_quiet(windows: list[np.ndarray], seed: int) -> list[np.ndarray]:

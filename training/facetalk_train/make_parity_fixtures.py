@@ -27,7 +27,6 @@ encoder's normalised log-mel, ``features`` its hidden states), and ``default_mod
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import tempfile
 from pathlib import Path

@@ -17,7 +17,6 @@ from pathlib import Path
 import torch
 
 from .engine import Context, Log, TrainConfig, build_data, cli, train_loop
-from .models.layers import length_mask
 from .models.vqvae import VQVAE, VQVAEConfig
 
 

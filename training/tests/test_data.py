@@ -151,3 +151,38 @@ def test_training_batches_mix_utterances_shorter_and_longer_than_the_crop(corpus
     direct = g(full["mel"][None], t)[0]
     via_crop = g(whole["mel"][None], t, offset=whole["mel_offset"])[0]
     assert torch.equal(direct, via_crop)
+
+
+def test_a_lead_in_of_quiet_is_drawn_from_the_id_and_only_before_a_rest_frame():
+    from facetalk_train.data import LEAD_IN_FRAMES, lead_in
+
+    rest = np.zeros((10, 52), np.float32)
+    rest[:, ARKIT_NAMES.index("eyeBlinkLeft")] = 0.9  # the upper face does not count
+    rest[:, ARKIT_NAMES.index("mouthClose")] = 1.0  # nor the seal fraction
+    speaking = rest.copy()
+    speaking[0, ARKIT_NAMES.index("jawOpen")] = 0.3
+    drawn = [lead_in(f"u{i}", 0.5, rest, ARKIT_NAMES, 30, 16000) for i in range(200)]
+    made = [d for d in drawn if d is not None]
+    assert 70 <= len(made) <= 130  # about half
+    for audio, frames in made:
+        assert frames % 3 == 0 and LEAD_IN_FRAMES[0] <= frames <= LEAD_IN_FRAMES[1]
+        assert len(audio) == frames * 16000 // 30 and np.sqrt(np.mean(audio.astype(np.float64) ** 2)) < 10 ** (-44 / 20)
+    again = lead_in("u3", 0.5, rest, ARKIT_NAMES, 30, 16000)
+    assert (again is None) == (drawn[3] is None) and (again is None or np.array_equal(again[0], drawn[3][0]))
+    assert all(lead_in(f"u{i}", 1.0, speaking, ARKIT_NAMES, 30, 16000) is None for i in range(20))
+    assert all(lead_in(f"u{i}", 0.0, rest, ARKIT_NAMES, 30, 16000) is None for i in range(20))
+
+
+def test_training_items_start_with_the_lead_in_and_evaluation_items_never(corpus_dir, monkeypatch):
+    from facetalk_train import data
+
+    lead = (np.zeros(18 * 16000 // 30, np.float32), 18)
+    monkeypatch.setattr(data, "lead_in", lambda *a: lead)
+    plain = MotionDataset(Corpus(DataConfig(root=str(corpus_dir), crop_frames=None)), "train", train=True)
+    c = Corpus(DataConfig(root=str(corpus_dir), crop_frames=None, quiet_lead_in=1.0))
+    led = MotionDataset(c, "train", train=True)
+    a, b = plain.load(0), led.load(0)
+    assert b["motion"].shape[0] == a["motion"].shape[0] + 18
+    assert torch.equal(b["motion"][18:], a["motion"]) and torch.equal(b["motion"][:18], a["motion"][:1].expand(18, -1))
+    assert b["mel"].shape[0] == a["mel"].shape[0] + 60  # 0.6 s more at 100 frames a second
+    assert torch.equal(MotionDataset(c, "val").load(0)["motion"], MotionDataset(plain.corpus, "val").load(0)["motion"])
