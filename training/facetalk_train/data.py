@@ -123,14 +123,15 @@ def lead_in(uid: str, share: float, motion: np.ndarray, names, fps: int, rate: i
     """``(quiet samples, frames)`` to put before utterance ``uid``, or None: drawn from the id
     alone (so an utterance's features can be cached), for about ``share`` of the utterances whose
     first motion frame is at rest (``LEAD_IN_REST`` on the jaw and mouth channels, the seal
-    fraction aside). Frames are a multiple of ``fps / gcd(fps, 10)`` so the samples are whole."""
+    fraction aside). Frames are a multiple of the step at which both the samples and the feature
+    frames (``crop_alignment``) are whole, so the utterance after it keeps its alignment."""
     rng = np.random.default_rng(int(hashlib.sha256(f"lead-in:{uid}".encode()).hexdigest()[:12], 16))
     if rng.random() >= share or not len(motion):
         return None
     mouth = [i for i, n in enumerate(names) if n.startswith(("jaw", "mouth")) and n != "mouthClose"]
     if mouth and float(np.abs(motion[0, mouth]).max()) > LEAD_IN_REST:
         return None
-    step = fps // math.gcd(fps, 10)
+    step = math.lcm(fps // math.gcd(fps, rate), crop_alignment(fps))
     frames = int(rng.integers(LEAD_IN_FRAMES[0] // step, LEAD_IN_FRAMES[1] // step + 1)) * step
     return quiet(frames * rate // fps, rng), frames
 

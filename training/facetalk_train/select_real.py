@@ -2,8 +2,8 @@
 ``best.pt``, ``checkpoint.pt``; train with ``--set train.keep_checkpoints=true``) is exported and
 scored by ``validate_real`` on the recordings of the ``selection`` split only; the one whose worst
 class (bilabial closure, open-vowel opening, pause rest, rest in quiet: ``validate_real.quiet_rest``)
-is highest wins, ties going to the later step. It is exported to ``--out`` and scored on the held-out ``test`` split, which played no
-part in the choice.
+is highest wins, ties going to the later step. It is exported to ``--out`` and scored on the
+held-out ``test`` split, which played no part in the choice.
 
     python -m facetalk_train.select_real --run training/out/two_stage_whisper --out EXPORT_DIR \\
         --rig CORPUS/rig.npz [--regions assets/face/regions.json] [--data training/data/real_speech] \\

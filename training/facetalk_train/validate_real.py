@@ -48,8 +48,8 @@ import torch
 from .arkit import ARKIT_NAMES, JAW_OPEN
 from .data import load_audio
 from .evaluate import BILABIALS, Rig, closure_hits, lip_gap, phone_events
-from .features import SAMPLE_RATE
 from .export import load_exported
+from .features import SAMPLE_RATE
 from .inference import animate
 
 OPEN_VOWELS = ("aa", "ae", "ah", "ao", "aw", "ay")
