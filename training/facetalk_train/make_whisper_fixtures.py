@@ -56,6 +56,7 @@ def main():
     tail = mel[head]
     assert torch.equal(mel[head:], tail.expand_as(mel[head:])), "frames past the audio differ"
 
+    weights_file, _, weights_prefix = args.weights.partition("#")
     state = {k: v for k, v in read_weights(args.weights).items() if k != "mel_filters"}
     digest = hashlib.sha256()
     for name in sorted(state):
@@ -81,7 +82,7 @@ def main():
         "mel_frames": mel.shape[0],
         "mel_head_frames": head,
         "encoder_frames": hidden.shape[0],
-        "weights": Path(args.weights.partition("#")[0]).name + "#" + args.weights.partition("#")[2],
+        "weights": Path(weights_file).name + "#" + weights_prefix,
         "weights_sha256": digest.hexdigest(),
         "reference": f"openai-whisper {whisper.__version__}: audio.log_mel_spectrogram(audio.pad_or_trim(x)), "
                      "model.AudioEncoder(80, 1500, 384, 6, 4)",

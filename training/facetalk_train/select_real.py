@@ -54,14 +54,18 @@ def checkpoints(run: Path, prefix: str = "") -> list[tuple[str, Path]]:
     return found
 
 
+def candidates(runs: list[Path]) -> list[tuple[str, Path]]:
+    """The kept checkpoints of all ``runs``, labelled ``RUN/STEP`` when there are several."""
+    return [c for run in runs for c in checkpoints(run, f"{run.name}/" if len(runs) > 1 else "")]
+
+
 def select(runs: list[Path], data: Path, rig: Rig, regions: dict,
            selection_sources=SELECTION_SOURCES) -> tuple[str, Path, dict]:
     """``(label, checkpoint, {label: selection-split overall})`` of the chosen checkpoint among
     those of ``runs``."""
     scores = {}
-    found = [c for run in runs for c in checkpoints(run, f"{run.name}/" if len(runs) > 1 else "")]
     with tempfile.TemporaryDirectory() as tmp:
-        for i, (label, path) in enumerate(found):
+        for i, (label, path) in enumerate(candidates(runs)):
             exported = export_checkpoint(path, Path(tmp) / str(i))
             r = validate({label: exported}, data, rig, regions, split="selection",
                          selection_sources=selection_sources)

@@ -137,7 +137,7 @@ def at_rest(gap: np.ndarray, jaw: np.ndarray | None) -> np.ndarray:
     return rest & (jaw <= REST_JAW) if jaw is not None else rest
 
 
-def quiet_cases(speech: np.ndarray, rate: int) -> dict[str, tuple[np.ndarray, int]]:
+def quiet_cases(speech: np.ndarray, rate: int) -> dict[str, tuple[np.ndarray, float]]:
     """``{case: (audio, first frame second measured)}``: the quiet stretches of ``quiet_rest``
     (noise from a fixed seed)."""
     n = int(QUIET_SECONDS * rate)

@@ -2,7 +2,7 @@
 
 import pytest
 
-from facetalk_train.select_real import checkpoints, worst_class
+from facetalk_train.select_real import candidates, checkpoints, worst_class
 
 
 def touch(run, *names):
@@ -21,10 +21,11 @@ def test_several_runs_are_told_apart_by_their_names(tmp_path):
     a, b = tmp_path / "two_stage", tmp_path / "wise"
     touch(a, "step_1000.pt", "best.pt")
     touch(b, "alpha_0250.pt", "alpha_0750.pt")
-    found = [c for run in (a, b) for c in checkpoints(run, f"{run.name}/")]
+    found = candidates([a, b])
     assert [label for label, _ in found] == ["two_stage/step_1000", "two_stage/best", "wise/alpha_0250",
                                              "wise/alpha_0750"]
     assert found[2][1] == b / "alpha_0250.pt"
+    assert [label for label, _ in candidates([a])] == ["step_1000", "best"]  # one run: no prefix
 
 
 def test_a_run_without_checkpoints_is_an_error_naming_it(tmp_path):
