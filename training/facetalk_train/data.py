@@ -76,9 +76,11 @@ class DataConfig:
     crop_frames: int | None = 120  # training crop (None: whole utterances)
     mel_context: int = 24  # mel frames of context kept on each side of a crop
     frontend: dict = field(default_factory=dict)  # FrontEndConfig fields
-    # arkit52 + seal_fraction: stage-2 loss weight 1 + closure_weight·seal on each frame (the
-    # sealed-lip frames of /p b m/ count more); 0: every frame alike (no "frame_weight" in batches)
+    # arkit52 + seal_fraction: stage-2 loss weight 1 + closure_weight·seal + open_weight·jawOpen
+    # on each frame (the sealed-lip frames of /p b m/, the open frames of vowels count more); both
+    # 0: every frame alike (no "frame_weight" in batches)
     closure_weight: float = 0.0
+    open_weight: float = 0.0
     # arkit52, training only: the share of utterances that start with a lead-in of quiet (0.5–3 s
     # of digital silence or low noise, ``lead_in``) over their first frame held, when that frame
     # is at rest; a stream that starts in silence must rest (0: none)
@@ -509,8 +511,8 @@ class MotionDataset(torch.utils.data.Dataset):
         if self.mapped_motion:
             frames = slice(start, start + length)
             item["motion"] = torch.from_numpy(self.corpus.load_motion(item["id"], frames=frames))
-        if self.cfg.closure_weight:
-            item["frame_weight"] = closure_weights(item["motion"], self.cfg)
+        if self.cfg.closure_weight or self.cfg.open_weight:
+            item["frame_weight"] = frame_weights(item["motion"], self.cfg)
         return item
 
     def crop(self, item: dict, start: int, length: int) -> dict:
@@ -531,13 +533,16 @@ class MotionDataset(torch.utils.data.Dataset):
         return out
 
 
-def closure_weights(motion: torch.Tensor, cfg: DataConfig) -> torch.Tensor:
-    """``[T]`` loss weights ``1 + closure_weight·seal`` (the seal fraction of ``encode_seal``, the
-    mouthClose column of an ``arkit52``/``seal_fraction`` corpus's motion)."""
+def frame_weights(motion: torch.Tensor, cfg: DataConfig) -> torch.Tensor:
+    """``[T]`` loss weights ``1 + closure_weight·seal + open_weight·jawOpen`` (seal: the seal
+    fraction of ``encode_seal``, the mouthClose column of an ``arkit52``/``seal_fraction`` corpus's
+    motion; both columns clamped to 0–1)."""
     if cfg.motion_space != "arkit52" or cfg.mouth_close != "seal_fraction":
-        raise ValueError("data.closure_weight needs motion_space arkit52 and mouth_close seal_fraction")
-    from .arkit import MOUTH_CLOSE
-    return 1.0 + cfg.closure_weight * motion[:, MOUTH_CLOSE].clamp(0.0, 1.0)
+        raise ValueError("data.closure_weight and data.open_weight need motion_space arkit52 and "
+                         "mouth_close seal_fraction")
+    from .arkit import JAW_OPEN, MOUTH_CLOSE
+    return (1.0 + cfg.closure_weight * motion[:, MOUTH_CLOSE].clamp(0.0, 1.0)
+            + cfg.open_weight * motion[:, JAW_OPEN].clamp(0.0, 1.0))
 
 
 def collate(items: list[dict]) -> dict:

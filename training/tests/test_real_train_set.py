@@ -193,17 +193,21 @@ def test_init_from_loads_weights_and_checks_styles(tmp_path):
         init_from(torch.nn.Linear(3, 2), path, ["b", "a"])
 
 
-def test_closure_weights_weight_the_sealed_frames():
-    from facetalk_train.arkit import MOUTH_CLOSE
-    from facetalk_train.data import DataConfig, closure_weights, collate
+def test_frame_weights_weight_the_sealed_and_the_open_frames():
+    from facetalk_train.arkit import JAW_OPEN, MOUTH_CLOSE
+    from facetalk_train.data import DataConfig, collate, frame_weights
     from facetalk_train.models.stage2 import masked_mse
     motion = torch.zeros(4, 52)
     motion[1:3, MOUTH_CLOSE] = torch.tensor([1.0, 0.5])
     cfg = DataConfig(mouth_close="seal_fraction", closure_weight=4.0)
-    w = closure_weights(motion, cfg)
+    w = frame_weights(motion, cfg)
     assert torch.allclose(w, torch.tensor([1.0, 5.0, 3.0, 1.0]))
+    opened = motion.clone()
+    opened[3, JAW_OPEN] = 0.25
+    both = DataConfig(mouth_close="seal_fraction", closure_weight=4.0, open_weight=8.0)
+    assert torch.allclose(frame_weights(opened, both), torch.tensor([1.0, 5.0, 3.0, 3.0]))
     with pytest.raises(ValueError):
-        closure_weights(motion, DataConfig(mouth_close="weight", closure_weight=4.0))
+        frame_weights(motion, DataConfig(mouth_close="weight", closure_weight=4.0))
     items = [{"id": "a", "style": 0, "motion": motion, "frame_weight": w},
              {"id": "b", "style": 0, "motion": motion[:2], "frame_weight": w[:2]}]
     batch = collate(items)

@@ -217,7 +217,7 @@ class SpeechToMotion(nn.Module):
         elif self.cfg.feedback != "teacher":
             raise ValueError(f"unknown feedback {self.cfg.feedback!r}")
         feat, pred, idx = self.decode_teacher(a, prev, batch["style"])
-        weight = batch.get("frame_weight")  # optional [B, T] per-frame loss weights (data.closure_weight)
+        weight = batch.get("frame_weight")  # optional [B, T] per-frame loss weights (data.frame_weights)
         if weight is not None:
             mask = weight.to(motion.dtype) if mask is None else mask.to(motion.dtype) * weight.to(motion.dtype)
         l_motion = masked_mse(pred, motion, mask)
