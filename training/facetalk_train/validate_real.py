@@ -28,18 +28,26 @@ corpus, driven by the real recordings' phone timings, closes 100 % of the bilabi
 on 90–98 % of AA AE AO AW AY and 59 % of AH (which includes schwa), and rests in 98 % of the pause
 frames (training/README.md, "Real speech").
 
+The reference (``--phone-animator FACETALK_BIN``): the phone animator that made the training
+corpus (``facetalk animate AUDIO --phones TIMINGS``) driven by each recording's own phone timings,
+scored the same way as system ``phone_animator`` — what a model that learned its teacher perfectly
+and heard every phone would reach, per class and split (no ``quiet_rest``: it has no timings of
+quiet to follow).
+
 Output: ``{"settings", "systems": {name: {"overall", "by_alignment", "by_source"[, "by_file"]}}}``,
 each group with its counts (recordings, phones, frames).
 
     python -m facetalk_train.validate_real --data training/data/real_speech \\
         --system default=EXPORT_DIR [--system …] --rig CORPUS/rig.npz --regions CORPUS/regions.json \\
-        [--out training/results/real_speech.json] [--by-file]
+        [--phone-animator target/release/facetalk] [--out training/results/real_speech.json] [--by-file]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -64,6 +72,7 @@ QUIET_NOISE_DBFS = (-60.0, -80.0)
 # speakers, is the held-out test (``--split test``). No real recording is ever trained on.
 SELECTION_SOURCES = ("Asterisk (Allison Smith)", "pocketsphinx tests")
 SPLITS = ("all", "selection", "test")
+PHONE_ANIMATOR = "phone_animator"  # the reference system's name in the results
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_DATA = REPO / "training/data/real_speech"
 DEFAULT_OUT = REPO / "training/results/real_speech.json"
@@ -242,12 +251,28 @@ def load_manifest(data: Path) -> list[dict]:
     return manifest
 
 
+def phone_animator_motion(binary: Path, audio: Path, phones: Path, fps: int) -> np.ndarray:
+    """``[T, 52]`` ARKit weights (canonical order) of ``facetalk animate AUDIO --phones PHONES``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "motion.npy"
+        try:
+            run = subprocess.run([str(binary), "animate", str(audio), "--phones", str(phones), "--fps", str(fps),
+                                  "-o", str(out)], capture_output=True, text=True)
+        except OSError as e:
+            raise ValueError(f"{binary} animate: cannot run it ({e})") from e
+        if run.returncode != 0:
+            raise ValueError(f"{binary} animate {audio} --phones {phones}: {run.stderr.strip()}")
+        return np.load(out)
+
+
 def validate(systems: dict, data: Path, rig: Rig, regions: dict, style: str | None = None,
              by_file: bool = False, closure_mm: float = 1.0, open_mm: float = 6.0,
-             unit_to_mm: float = 1000.0, split: str = "all", selection_sources=SELECTION_SOURCES) -> dict:
+             unit_to_mm: float = 1000.0, split: str = "all", selection_sources=SELECTION_SOURCES,
+             phone_animator: Path | None = None, fps: int = 30) -> dict:
     """``systems``: name → exported directory or ``(model, config)``; ``split``: all recordings,
-    or the ``selection`` / ``test`` ones (``selection_sources``: see ``split_of``). Returns the
-    results dict."""
+    or the ``selection`` / ``test`` ones (``selection_sources``: see ``split_of``);
+    ``phone_animator``: the facetalk binary whose phone animator is scored as the reference
+    (``PHONE_ANIMATOR``, at ``fps``). Returns the results dict."""
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r} (one of {', '.join(SPLITS)})")
     selection_sources = check_selection_sources(selection_sources)
@@ -273,6 +298,14 @@ def validate(systems: dict, data: Path, rig: Rig, regions: dict, style: str | No
             quiet = quiet_rest(model, config, index, rig, regions, speech, unit_to_mm)
             results["systems"][name]["overall"]["quiet_rest"] = quiet["rest"]
             results["systems"][name]["quiet"] = quiet
+    if phone_animator is not None:
+        records = {}
+        for entry in manifest:
+            motion = phone_animator_motion(phone_animator, Path(data) / entry["audio"], Path(data) / entry["phones"], fps)
+            gap, jaw = lip_motion(motion, {"motion_space": "arkit52"}, rig, regions, unit_to_mm)
+            phones = read_phones(Path(data) / entry["phones"])
+            records[entry["name"]] = measure(gap, jaw, phones, fps, closure_mm, open_mm)
+        results["systems"][PHONE_ANIMATOR] = grouped(records, manifest, by_file, selection_sources)
     return results
 
 
@@ -284,7 +317,7 @@ def main(argv=None):
     """The command line (see the module doc)."""
     p = argparse.ArgumentParser(description="Lip closure, opening and rest of exported systems on real speech.")
     p.add_argument("--data", type=Path, default=DEFAULT_DATA, help="the set of training.real_speech.fetch")
-    p.add_argument("--system", action="append", required=True, metavar="NAME=DIR")
+    p.add_argument("--system", action="append", default=[], metavar="NAME=DIR")
     p.add_argument("--rig", type=Path, required=True, help="rig.npz of the evaluation head (a corpus writes one)")
     p.add_argument("--regions", type=Path, default=REPO / "assets/face/regions.json")
     p.add_argument("--style", help="style name (default: each system's first)")
@@ -298,8 +331,13 @@ def main(argv=None):
     p.add_argument("--selection-source", action="append", metavar="SOURCE",
                    help="narrow the selection split to these sources (repeat; default all of "
                         f"{', '.join(SELECTION_SOURCES)}); the others are in neither split")
+    p.add_argument("--phone-animator", type=Path, metavar="FACETALK_BIN",
+                   help=f"also score the phone animator of this facetalk binary on the recordings' own "
+                        f"phone timings (system {PHONE_ANIMATOR!r}, the reference)")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     a = p.parse_args(argv)
+    if not a.system and a.phone_animator is None:
+        p.error("give at least one --system NAME=DIR or --phone-animator FACETALK_BIN")
     systems = {}
     for s in a.system:
         if "=" not in s:
@@ -311,7 +349,7 @@ def main(argv=None):
         regions = json.loads(a.regions.read_text())
         rig = Rig.load(a.rig)
         results = validate(systems, a.data, rig, regions, a.style, a.by_file, a.closure_mm, a.open_mm, a.unit_to_mm,
-                           a.split, a.selection_source or SELECTION_SOURCES)
+                           a.split, a.selection_source or SELECTION_SOURCES, a.phone_animator)
     except (OSError, ValueError, KeyError) as e:
         raise SystemExit(f"validate_real: {e}") from e
     a.out.parent.mkdir(parents=True, exist_ok=True)

@@ -173,3 +173,18 @@ def test_quiet_rest_measures_every_quiet_case_and_fails_a_face_that_does_not_res
     monkeypatch.setattr(validate_real, "animate", face(0.25))  # 5 mm apart: not at rest
     rests = quiet_rest(None, config, 0, rig(), REGIONS, speech)
     assert rests["rest"] == 0.0 and rests["cases"]["white noise -80 dBFS"]["jaw_open_max"] == 0.25
+
+
+def test_the_phone_animator_reference_follows_the_recordings_timings(real_set):
+    from conftest import animator_or_skip
+    from facetalk_train.arkit import MOUTH_CLOSE
+    binary = animator_or_skip()
+    head = rig()
+    head.deltas[MOUTH_CLOSE, 3:, 1] = 0.02  # mouthClose undoes jawOpen's drop of the lower lip
+    res = validate({}, real_set, head, REGIONS, phone_animator=binary)
+    m = res["systems"][validate_real.PHONE_ANIMATOR]["overall"]
+    assert (m["recordings"], m["bilabials"], m["open_vowels"]) == (2, 4, 4)
+    assert (m["bilabial_closure"], m["open_vowel_opening"]) == (1.0, 1.0)
+    assert m["pause_rest"] >= 0.9 and "quiet_rest" not in m
+    with pytest.raises(ValueError, match="animate"):
+        validate({}, real_set, head, REGIONS, phone_animator=real_set / "manifest.json")
