@@ -23,16 +23,15 @@ measures in millimetres, with the lip gap of ``evaluate.lip_gap``:
   share and the largest jawOpen (``quiet``).
 
 The thresholds on the default head: at rest the gap is 0.04 mm; jawOpen alone at 0.1 / 0.28 / 1
-opens it 2.1 / 6 / 17.4 mm (34 mm at the midline). The phone animator that made the training
-corpus, driven by the real recordings' phone timings, closes 100 % of the bilabials, reaches 6 mm
-on 90–98 % of AA AE AO AW AY and 59 % of AH (which includes schwa), and rests in 98 % of the pause
-frames (training/README.md, "Real speech").
+opens it 2.1 / 6 / 17.4 mm (34 mm at the midline).
 
 The reference (``--phone-animator FACETALK_BIN``): the phone animator that made the training
 corpus (``facetalk animate AUDIO --phones TIMINGS``) driven by each recording's own phone timings,
 scored the same way as system ``phone_animator`` — what a model that learned its teacher perfectly
 and heard every phone would reach, per class and split (no ``quiet_rest``: it has no timings of
-quiet to follow).
+quiet to follow). It closes 100 % of the bilabials, opens 82 % of the open vowels (AH, which
+includes schwa, 67 %; the test split 78 %) and rests in 98 % of the pause frames
+(``training/results/real_speech_phone_animator.json``).
 
 Output: ``{"settings", "systems": {name: {"overall", "by_alignment", "by_source"[, "by_file"]}}}``,
 each group with its counts (recordings, phones, frames).
