@@ -34,6 +34,17 @@ whisper_weights_if_missing() {
   [ -f "$WHISPER_WEIGHTS" ] || "$PY" -m facetalk_train.whisper convert --out "$WHISPER_WEIGHTS"
 }
 
+# whisper_quiet_if_missing: tiny.en's encoder distilled for its streaming band (the default model's
+# front end): the banded encoder trained to match the whole-window one on unlabelled real speech
+# (the Asterisk prompt sets of training.real_speech.sources) and an hour of the corpus, with
+# stretches of digital silence and low noise in its windows (distill_whisper's defaults).
+WHISPER_QUIET=${WHISPER_QUIET:-training/data/whisper/tiny_en_stream_quiet.safetensors}
+whisper_quiet_if_missing() {
+  whisper_weights_if_missing
+  [ -f "$WHISPER_QUIET" ] || "$PY" -m facetalk_train.distill_whisper --weights "$WHISPER_WEIGHTS" \
+    --out "$WHISPER_QUIET" --corpus "$CORPUS" --corpus-minutes 60 --steps 900 --lr 2e-4 --seed 1
+}
+
 # select_on_real_speech NAME: the checkpoint of $OUT/NAME whose worst class on the real-speech
 # selection split is best, exported to $OUT/export/NAME and scored on the held-out test split
 # (training/results/selection_NAME.json).

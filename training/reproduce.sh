@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Trains the default model (two-stage on the Whisper front end, its checkpoint chosen on real
-# speech: needs training/data/real_speech from `python -m training.real_speech.fetch`) and the
+# Trains the default model (two-stage on the Whisper front end distilled for streaming, its
+# checkpoint chosen on real speech: needs training/data/real_speech from
+# `python -m training.real_speech.fetch`) and the
 # ablations from a fixed seed, exports them and writes
 # training/results/ablations.json. Builds the corpus first when CORPUS_DIR does not exist.
 #
@@ -17,9 +18,10 @@
 # of the ground truth, the floor under their two-stage models), DEFAULT_ONLY=1 to train and export
 # the default model only (stage 1 + stage 2, ARKit).
 #
-# The runs are single-threaded (train.num_threads = 1) and independent chains run side by side:
-# the default model (stage 1 → stage 2), the one-stage ablations (no_codebook → voca_style) and the
-# vertex-space model (stage 1 → stage 2), three processes on this 2-core machine.
+# Independent chains run side by side: the default model (stage 1 → stage 2), the one-stage
+# ablations (no_codebook → voca_style) and the vertex-space model (stage 1 → stage 2). The runs are
+# single-threaded (train.num_threads = 1) except those on the distilled front end
+# (configs/stage2_whisper_quiet*.json: 2 threads, as their recorded runs were trained).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 CORPUS=${1:-training/data/corpus}
@@ -29,30 +31,29 @@ PRIOR_RESULTS=${PRIOR_RESULTS:-training/results/prior_reconstruction.json}
 . training/pipeline.sh
 build_corpus_if_missing
 
-whisper_weights_if_missing
+whisper_quiet_if_missing
 default_chain() {
   stage stage1 stage1_arkit stage1_arkit "$@"
-  STAGE1=stage1_arkit stage stage2 stage2_whisper two_stage_whisper --set train.keep_checkpoints=true "$@"
-  select_on_real_speech two_stage_whisper
-  # What ships (assets/model): the chosen checkpoint fine-tuned with sealed frames weighted 20,
-  # that run's chosen checkpoint, and weights interpolated between the two, chosen on real speech.
-  stage stage2 stage2_whisper_cw20 two_stage_whisper_cw20_synthetic --set train.keep_checkpoints=true \
-    --set "init_checkpoint=$(chosen_checkpoint two_stage_whisper)" "$@"
-  select_on_real_speech two_stage_whisper_cw20_synthetic
-  "$PY" -m facetalk_train.interpolate --base "$(chosen_checkpoint two_stage_whisper)" \
-    --tuned "$(chosen_checkpoint two_stage_whisper_cw20_synthetic)" --alpha 0.25,0.5,0.75 --out "$OUT/wise_cw20"
-  select_on_real_speech wise_cw20
+  # stage 2 on the distilled front end, a quarter of its utterances led in by quiet
+  STAGE1=stage1_arkit stage stage2 stage2_whisper_quiet_lead two_stage_whisper_quiet_lead \
+    --set train.keep_checkpoints=true "$@"
+  select_on_real_speech two_stage_whisper_quiet_lead
+  # What ships (assets/model): the chosen checkpoint fine-tuned with the frames weighted by their
+  # jawOpen (data.open_weight 40), that run's checkpoint chosen on real speech.
+  stage stage2 stage2_whisper_quiet_lead_ow40 two_stage_whisper_quiet_lead_ow40 \
+    --set "init_checkpoint=$(chosen_checkpoint two_stage_whisper_quiet_lead)" "$@"
+  select_on_real_speech two_stage_whisper_quiet_lead_ow40
   # the log-mel front end (assets/model_logmel, the fast option) against the same prior
   [ "${DEFAULT_ONLY:-0}" = 1 ] || { STAGE1=stage1_arkit stage stage2 stage2_arkit two_stage "$@" && export_model two_stage; }
 }
 if [ "${DEFAULT_ONLY:-0}" = 1 ]; then
   time default_chain "$@"
-  echo "default model (assets/model): $OUT/export/wise_cw20"
+  echo "default model (assets/model): $OUT/export/two_stage_whisper_quiet_lead_ow40"
   exit 0
 fi
 ablation_chain() {
-  stage stage2 stage2_whisper no_codebook_whisper --set model.system=no_codebook --set train.keep_checkpoints=true "$@" \
-    && select_on_real_speech no_codebook_whisper
+  stage stage2 stage2_whisper_quiet no_codebook_whisper_quiet --set model.system=no_codebook \
+    --set train.keep_checkpoints=true "$@" && select_on_real_speech no_codebook_whisper_quiet
   stage stage2 no_codebook no_codebook "$@" && export_model no_codebook
   stage stage2 voca_style voca_style "$@" && export_model voca_style
 }
@@ -70,7 +71,8 @@ for pid in $a $b $c; do wait "$pid" || status=1; done
 echo "training: ${SECONDS} s"
 [ $status = 0 ] || exit 1
 "$PY" -m facetalk_train.evaluate --data "$CORPUS" --out "$RESULTS" \
-  --system "two_stage_whisper=$OUT/export/two_stage_whisper" --system "no_codebook_whisper=$OUT/export/no_codebook_whisper" \
+  --system "two_stage_whisper=$OUT/export/two_stage_whisper_quiet_lead_ow40" \
+  --system "no_codebook_whisper=$OUT/export/no_codebook_whisper_quiet" \
   --system "two_stage=$OUT/export/two_stage" --system "no_codebook=$OUT/export/no_codebook" \
   --system "voca_style=$OUT/export/voca_style" --system "two_stage_vertex=$OUT/export/two_stage_vertex"
 "$PY" -m facetalk_train.evaluate --data "$CORPUS" --out "$PRIOR_RESULTS" \
