@@ -45,12 +45,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import tempfile
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from training.corpus.animate import animate as corpus_animate
+from training.corpus.arpabet import Segment
 
 from .arkit import ARKIT_NAMES, JAW_OPEN
 from .data import load_audio
@@ -250,18 +252,15 @@ def load_manifest(data: Path) -> list[dict]:
     return manifest
 
 
-def phone_animator_motion(binary: Path, audio: Path, phones: Path, fps: int) -> np.ndarray:
-    """``[T, 52]`` ARKit weights (canonical order) of ``facetalk animate AUDIO --phones PHONES``."""
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "motion.npy"
-        try:
-            run = subprocess.run([str(binary), "animate", str(audio), "--phones", str(phones), "--fps", str(fps),
-                                  "-o", str(out)], capture_output=True, text=True)
-        except OSError as e:
-            raise ValueError(f"{binary} animate: cannot run it ({e})") from e
-        if run.returncode != 0:
-            raise ValueError(f"{binary} animate {audio} --phones {phones}: {run.stderr.strip()}")
-        return np.load(out)
+def phone_animator_motion(binary: Path, audio: Path, phones, fps: int, tmp: Path) -> np.ndarray:
+    """``[T, 52]`` ARKit weights (canonical order) of the phone animator on ``phones`` (``read_phones``
+    rows), run as the corpus runs it (``training.corpus.animate``); files go to ``tmp``."""
+    try:
+        motion, _ = corpus_animate([Segment(*row) for row in phones], tmp, "reference", binary=binary,
+                                   fps=fps, audio=audio, names=list(ARKIT_NAMES))
+    except (OSError, RuntimeError) as e:
+        raise ValueError(f"{binary} animate {audio}: {e}") from e
+    return motion
 
 
 def validate(systems: dict, data: Path, rig: Rig, regions: dict, style: str | None = None,
@@ -281,16 +280,22 @@ def validate(systems: dict, data: Path, rig: Rig, regions: dict, style: str | No
                 "pause_min_s": PAUSE_MIN_S, "pause_skip_s": PAUSE_SKIP_S, "styles": {}, "split": split,
                 "selection_sources": list(selection_sources)}
     results = {"settings": settings, "systems": {}}
+
+    def score(motion_of, config: dict, rate: int) -> dict:
+        """``{recording: measure(...)}`` of the motion ``motion_of(entry, phones)`` at ``rate``."""
+        records = {}
+        for entry in manifest:
+            phones = read_phones(Path(data) / entry["phones"])
+            gap, jaw = lip_motion(motion_of(entry, phones), config, rig, regions, unit_to_mm)
+            records[entry["name"]] = measure(gap, jaw, phones, rate, closure_mm, open_mm)
+        return records
+
     for name, system in systems.items():
         model, config = load_exported(system) if isinstance(system, (str, Path)) else system
         index = config["styles"].index(style) if style in config["styles"] else 0
         settings["styles"][name] = config["styles"][index] if config["styles"] else None
-        records = {}
-        for entry in manifest:
-            motion = animate(model, config, load_audio(Path(data) / entry["audio"]), index)
-            gap, jaw = lip_motion(motion, config, rig, regions, unit_to_mm)
-            phones = read_phones(Path(data) / entry["phones"])
-            records[entry["name"]] = measure(gap, jaw, phones, config["fps"], closure_mm, open_mm)
+        records = score(lambda entry, phones: animate(model, config, load_audio(Path(data) / entry["audio"]), index),
+                        config, config["fps"])
         results["systems"][name] = grouped(records, manifest, by_file, selection_sources)
         if manifest:
             speech = load_audio(Path(data) / manifest[0]["audio"])
@@ -298,12 +303,9 @@ def validate(systems: dict, data: Path, rig: Rig, regions: dict, style: str | No
             results["systems"][name]["overall"]["quiet_rest"] = quiet["rest"]
             results["systems"][name]["quiet"] = quiet
     if phone_animator is not None:
-        records = {}
-        for entry in manifest:
-            motion = phone_animator_motion(phone_animator, Path(data) / entry["audio"], Path(data) / entry["phones"], fps)
-            gap, jaw = lip_motion(motion, {"motion_space": "arkit52"}, rig, regions, unit_to_mm)
-            phones = read_phones(Path(data) / entry["phones"])
-            records[entry["name"]] = measure(gap, jaw, phones, fps, closure_mm, open_mm)
+        with tempfile.TemporaryDirectory() as tmp:
+            records = score(lambda entry, phones: phone_animator_motion(
+                phone_animator, Path(data) / entry["audio"], phones, fps, Path(tmp)), {"motion_space": "arkit52"}, fps)
         results["systems"][PHONE_ANIMATOR] = grouped(records, manifest, by_file, selection_sources)
     return results
 

@@ -1,7 +1,6 @@
 //! The Whisper front end of `training/facetalk_train/whisper.py`: OpenAI Whisper's audio encoder
 //! (`tiny.en`, as published or distilled for the band) on a bounded attention band, so that it
-//! streams. The log-mel speech encoder
-//! of stage 2 reads its hidden states at 50 Hz.
+//! streams. The log-mel speech encoder of stage 2 reads its hidden states at 50 Hz.
 //!
 //! - Log-mel ([`WhisperLogMel`]), as the reference's `log_mel_spectrogram`: 400-sample periodic
 //!   Hann frames every 160 samples, centred with reflect padding of 200 samples, the last frame
