@@ -6,7 +6,7 @@
 
 use std::time::{Duration, Instant};
 
-use crate::app::{AppOptions, Side, ViewerApp};
+use crate::app::{AppOptions, Side, ViewerApp, fit_to_adapter};
 use crate::clip::Clip;
 use crate::headless::{Headless, HeadlessError};
 use crate::recent::RecentFiles;
@@ -120,6 +120,9 @@ pub fn run_bench(
 pub struct PlayerBench {
     /// Frames drawn.
     pub frames: usize,
+    /// Whether shapes were feathered (anti-aliased): not on a software rasterizer
+    /// ([`fit_to_adapter`]).
+    pub feathering: bool,
     /// The interface: egui's layout of every panel, in which the 3D view poses its face,
     /// uploads it and submits its drawing.
     pub interface: Duration,
@@ -191,6 +194,7 @@ pub fn run_player_bench(
     });
     app.set_clip(clip, Side::Main);
     let ctx = egui::Context::default();
+    fit_to_adapter(&ctx, &state);
     let screen = egui_wgpu::ScreenDescriptor {
         size_in_pixels: [width, height],
         pixels_per_point: 1.0,
@@ -198,6 +202,7 @@ pub fn run_player_bench(
     let warm_up = 5;
     let mut bench = PlayerBench {
         frames,
+        feathering: ctx.tessellation_options(|o| o.feathering),
         interface: Duration::ZERO,
         tessellation: Duration::ZERO,
         drawing: Duration::ZERO,

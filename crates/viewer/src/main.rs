@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use facetalk_viewer::app::{AppOptions, ViewerApp};
+use facetalk_viewer::app::{AppOptions, ViewerApp, fit_to_adapter};
 use facetalk_viewer::bench::{TARGET_FPS, run_bench, run_player_bench};
 use facetalk_viewer::clip::Clip;
 use facetalk_viewer::headless::{Headless, SequenceOptions, render_sequence, write_png};
@@ -252,8 +252,14 @@ fn run(cli: Cli) -> Result<()> {
             let player = run_player_bench(clip, window.0, window.1, frames.max(1))?;
             line(
                 &format!(
-                    "player window {}x{} (studio background)",
-                    window.0, window.1
+                    "player window {}x{} (studio background{})",
+                    window.0,
+                    window.1,
+                    if player.feathering {
+                        ""
+                    } else {
+                        ", shapes unfeathered"
+                    }
                 ),
                 player.fps(),
                 player.ms_per_frame(player.elapsed()),
@@ -290,7 +296,12 @@ fn run_window(file: Option<PathBuf>, model: ModelChoice) -> Result<()> {
     eframe::run_native(
         "facetalk player",
         options,
-        Box::new(move |_cc| Ok(Box::new(ViewerApp::new(app_options)))),
+        Box::new(move |cc| {
+            if let Some(render_state) = &cc.wgpu_render_state {
+                fit_to_adapter(&cc.egui_ctx, render_state);
+            }
+            Ok(Box::new(ViewerApp::new(app_options)))
+        }),
     )
     .map_err(|e| anyhow::anyhow!("cannot open the player window: {e}"))
 }

@@ -6,6 +6,7 @@ use egui_plot::{Legend, Line, LineStyle, Plot, PlotPoints, VLine};
 use crate::clip::Clip;
 
 use super::Action;
+use super::flat::FlatPainter;
 
 /// Channels plotted for a new clip, when it has them.
 const DEFAULT_CURVES: [&str; 3] = ["jawOpen", "mouthClose", "eyeBlinkLeft"];
@@ -31,6 +32,7 @@ impl CurveChoice {
     pub fn ui(
         &mut self,
         ui: &mut egui::Ui,
+        flat: Option<&FlatPainter>,
         clip: &Clip,
         compare: Option<&Clip>,
         time: f64,
@@ -72,7 +74,11 @@ impl CurveChoice {
                     .collect(),
             )
         };
+        // The plot's background, painted by `flat` when there is one; the plot's rectangle is
+        // known once it is laid out, so its slot is taken before the plot paints.
+        let background = ui.painter().add(egui::Shape::Noop);
         let response = Plot::new("curves")
+            .show_background(flat.is_none())
             .legend(Legend::default())
             .include_y(0.0)
             .include_y(1.0)
@@ -102,6 +108,22 @@ impl CurveChoice {
                 );
                 plot.pointer_coordinate()
             });
+        if let Some(flat) = flat {
+            let rect = response.response.rect;
+            let visuals = ui.visuals();
+            ui.painter().set(
+                background,
+                egui::Shape::Vec(vec![
+                    flat.fill(rect, visuals.extreme_bg_color),
+                    egui::Shape::Rect(egui::epaint::RectShape::stroke(
+                        rect,
+                        2,
+                        visuals.widgets.noninteractive.bg_stroke,
+                        egui::StrokeKind::Inside,
+                    )),
+                ]),
+            );
+        }
         if response.response.clicked()
             && let Some(point) = response.inner
         {

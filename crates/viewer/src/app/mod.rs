@@ -7,6 +7,7 @@
 
 mod browser;
 mod curves;
+mod flat;
 mod pose_panel;
 mod speech_panel;
 mod timeline;
@@ -31,6 +32,7 @@ use crate::waveform::Waveform;
 
 use browser::{Browse, FileBrowser};
 use curves::CurveChoice;
+use flat::FlatPainter;
 use pose_panel::HandPose;
 use viewport::Viewport;
 
@@ -123,6 +125,8 @@ pub struct ViewerApp {
     render_settings: RenderSettings,
     side_by_side: bool,
     viewport: Option<Viewport>,
+    /// The cheap painter of large flat areas, made on the first frame with a wgpu renderer.
+    flat: Option<FlatPainter>,
     hand_pose: HandPose,
     curves: CurveChoice,
     browser: FileBrowser,
@@ -152,6 +156,7 @@ impl ViewerApp {
             render_settings: RenderSettings::default(),
             side_by_side: false,
             viewport: None,
+            flat: None,
             hand_pose: HandPose::default(),
             curves: CurveChoice::default(),
             browser: FileBrowser::new(std::env::current_dir().unwrap_or_default()),
@@ -496,11 +501,29 @@ impl ViewerApp {
         let now = Instant::now();
         let time = self.transport.time(now);
 
-        egui::Panel::top("menu").show(ui, |ui| {
+        // With a wgpu renderer, the window's background is one flat fill under panels that have
+        // none of their own (the same pixels at a fraction of egui-wgpu's cost per pixel on a
+        // software rasterizer; `flat`).
+        let flat = render_state.map(|rs| {
+            self.flat
+                .get_or_insert_with(|| FlatPainter::new(rs))
+                .clone()
+        });
+        let mut panel_frame = egui::Frame::side_top_panel(ui.style());
+        if let Some(flat) = &flat {
+            ui.painter()
+                .add(flat.fill(ui.max_rect(), ui.visuals().panel_fill));
+            panel_frame = panel_frame.fill(egui::Color32::TRANSPARENT);
+        }
+
+        egui::Panel::top("menu").frame(panel_frame).show(ui, |ui| {
             egui::MenuBar::new().ui(ui, |ui| self.menus_ui(ui));
         });
-        egui::Panel::bottom("status").show(ui, |ui| self.status_ui(ui));
+        egui::Panel::bottom("status")
+            .frame(panel_frame)
+            .show(ui, |ui| self.status_ui(ui));
         egui::Panel::bottom("timeline")
+            .frame(panel_frame)
             .resizable(true)
             .default_size(250.0)
             .show(ui, |ui| {
@@ -508,6 +531,7 @@ impl ViewerApp {
                 let main = self.shown[0].as_ref();
                 timeline::waveform_ui(
                     ui,
+                    flat.as_ref(),
                     main.and_then(|s| s.waveform.as_ref()),
                     time,
                     self.transport.duration_secs(),
@@ -515,19 +539,26 @@ impl ViewerApp {
                 );
                 if let Some(shown) = main {
                     let compare = self.shown[1].as_ref().map(|s| &s.clip);
-                    self.curves
-                        .ui(ui, &shown.clip, compare, time, &mut self.actions);
+                    self.curves.ui(
+                        ui,
+                        flat.as_ref(),
+                        &shown.clip,
+                        compare,
+                        time,
+                        &mut self.actions,
+                    );
                 }
             });
         egui::Panel::left("side")
+            .frame(panel_frame)
             .resizable(true)
             .default_size(290.0)
             .show(ui, |ui| {
                 egui::ScrollArea::vertical().show(ui, |ui| self.side_ui(ui));
             });
-        egui::CentralPanel::no_frame().show(ui, |ui| match render_state {
-            Some(rs) => {
-                let viewport = self.viewport.get_or_insert_with(|| Viewport::new(rs));
+        egui::CentralPanel::no_frame().show(ui, |ui| match render_state.zip(flat) {
+            Some((rs, flat)) => {
+                let viewport = self.viewport.get_or_insert_with(|| Viewport::new(rs, flat));
                 let shown: Vec<&Clip> = self
                     .shown
                     .iter()
@@ -685,7 +716,39 @@ impl eframe::App for ViewerApp {
     }
 }
 
+/// Fits egui's drawing to the window's adapter: on a software rasterizer (lavapipe) shapes are
+/// tessellated without feathering, the one-pixel anti-aliased rim that triples their triangles
+/// and the pixels egui-wgpu shades for them (text is drawn from its glyph atlas either way), as
+/// the 3D view draws one sample per pixel there.
+pub fn fit_to_adapter(ctx: &egui::Context, render_state: &egui_wgpu::RenderState) {
+    let feathering = feathering(render_state.adapter.get_info().device_type);
+    ctx.tessellation_options_mut(|o| o.feathering = feathering);
+}
+
+/// Whether shapes are feathered on an adapter of `device_type`.
+fn feathering(device_type: wgpu::DeviceType) -> bool {
+    device_type != wgpu::DeviceType::Cpu
+}
+
 /// Whether `path` is a speech model directory.
 pub fn is_model_dir(path: &Path) -> bool {
     path.join("model.json").is_file()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn software_rasterizers_draw_shapes_without_feathering() {
+        assert!(!feathering(wgpu::DeviceType::Cpu));
+        for gpu in [
+            wgpu::DeviceType::DiscreteGpu,
+            wgpu::DeviceType::IntegratedGpu,
+            wgpu::DeviceType::VirtualGpu,
+            wgpu::DeviceType::Other,
+        ] {
+            assert!(feathering(gpu));
+        }
+    }
 }

@@ -5,6 +5,7 @@ use crate::transport::{SPEED_RANGE, Transport};
 use crate::waveform::Waveform;
 
 use super::Action;
+use super::flat::FlatPainter;
 
 /// Height of the waveform strip in points.
 const WAVEFORM_HEIGHT: f32 = 56.0;
@@ -66,6 +67,34 @@ pub fn transport_ui(
     });
 }
 
+/// The waveform's columns in `rect` as one mesh of bars a pixel wide (at least a pixel high),
+/// one per pixel column: two triangles each, where a feathered line segment takes six.
+fn columns_mesh(waveform: &Waveform, rect: egui::Rect, x_of: impl Fn(f64) -> f32) -> egui::Mesh {
+    let color = egui::Color32::from_rgb(90, 150, 200);
+    let mid = rect.center().y;
+    let half = 0.5 * rect.height() - 2.0;
+    let span = waveform.duration_secs / waveform.columns.len() as f64;
+    let mut mesh = egui::Mesh::default();
+    let mut last_x = f32::NEG_INFINITY;
+    for (i, &(lo, hi)) in waveform.columns.iter().enumerate() {
+        let x = x_of(i as f64 * span);
+        if x - last_x < 1.0 {
+            continue;
+        }
+        last_x = x;
+        let (top, bottom) = (mid - hi * half, mid - lo * half);
+        let pad = (1.0 - (bottom - top)).max(0.0) * 0.5;
+        mesh.add_colored_rect(
+            egui::Rect::from_min_max(
+                egui::pos2(x - 0.5, top - pad),
+                egui::pos2(x + 0.5, bottom + pad),
+            ),
+            color,
+        );
+    }
+    mesh
+}
+
 /// `m:ss.cc`.
 fn clock(secs: f64) -> String {
     let secs = secs.max(0.0);
@@ -74,9 +103,10 @@ fn clock(secs: f64) -> String {
 }
 
 /// The waveform (or an empty strip for a silent clip) with the playhead; clicking or dragging
-/// seeks.
+/// seeks. Its background is painted by `flat` when there is one.
 pub fn waveform_ui(
     ui: &mut egui::Ui,
+    flat: Option<&FlatPainter>,
     waveform: Option<&Waveform>,
     time: f64,
     duration: f64,
@@ -88,31 +118,20 @@ pub fn waveform_ui(
         egui::Sense::click_and_drag(),
     );
     let painter = ui.painter_at(rect);
-    painter.rect_filled(rect, 2.0, egui::Color32::from_gray(22));
+    let background = egui::Color32::from_gray(22);
+    match flat {
+        Some(flat) => {
+            painter.add(flat.fill(rect, background));
+        }
+        None => {
+            painter.rect_filled(rect, 0.0, background);
+        }
+    }
     let duration = duration.max(1e-6);
     let x_of = |t: f64| rect.left() + (t / duration).clamp(0.0, 1.0) as f32 * rect.width();
     match waveform {
         Some(w) if !w.columns.is_empty() => {
-            let mid = rect.center().y;
-            let half = 0.5 * rect.height() - 2.0;
-            let span = w.duration_secs / w.columns.len() as f64;
-            let stroke = egui::Stroke::new(1.0, egui::Color32::from_rgb(90, 150, 200));
-            let mut last_x = f32::NEG_INFINITY;
-            for (i, &(lo, hi)) in w.columns.iter().enumerate() {
-                let x = x_of(i as f64 * span);
-                // One line per pixel column is enough.
-                if x - last_x < 1.0 {
-                    continue;
-                }
-                last_x = x;
-                painter.line_segment(
-                    [
-                        egui::pos2(x, mid - hi * half),
-                        egui::pos2(x, mid - lo * half),
-                    ],
-                    stroke,
-                );
-            }
+            painter.add(columns_mesh(w, rect, x_of));
         }
         _ => {
             painter.text(
@@ -146,5 +165,33 @@ mod tests {
     fn clock_format() {
         assert_eq!(clock(0.0), "0:00.00");
         assert_eq!(clock(75.5), "1:15.50");
+    }
+
+    #[test]
+    fn the_waveform_is_one_bar_per_pixel_column_and_silence_stays_visible() {
+        // 1,000 columns (half of them silent) over a strip 100 points wide.
+        let waveform = Waveform {
+            columns: (0..1000)
+                .map(|i| if i < 500 { (0.0, 0.0) } else { (-0.5, 0.8) })
+                .collect(),
+            duration_secs: 2.0,
+        };
+        let rect = egui::Rect::from_min_size(egui::pos2(10.0, 20.0), egui::vec2(100.0, 56.0));
+        let x_of = |t: f64| rect.left() + (t / 2.0) as f32 * rect.width();
+        let mesh = columns_mesh(&waveform, rect, x_of);
+        let bars: Vec<egui::Rect> = mesh
+            .vertices
+            .chunks(4)
+            .map(|v| egui::Rect::from_points(&v.iter().map(|v| v.pos).collect::<Vec<_>>()))
+            .collect();
+        assert_eq!(mesh.indices.len(), 6 * bars.len());
+        assert!((99..=101).contains(&bars.len()), "{} bars", bars.len());
+        for bar in &bars {
+            assert!((bar.width() - 1.0).abs() < 1e-4);
+            assert!(bar.height() >= 1.0 - 1e-4, "{bar:?}");
+            assert!(rect.expand(0.5).contains_rect(*bar), "{bar:?}");
+        }
+        let loud = bars.iter().filter(|b| b.height() > 30.0).count();
+        assert!((49..=51).contains(&loud), "{loud} loud bars");
     }
 }

@@ -1,5 +1,5 @@
-//! The 3D view: the clips' stages drawn by the face renderer into an offscreen texture that egui
-//! shows, with orbit (left drag), pan (right or middle drag, or shift + left drag), zoom (scroll)
+//! The 3D view: the clips' stages drawn by the face renderer into an offscreen texture that the
+//! window copies in (`flat`), with orbit (left drag), pan (right or middle drag, or shift + left drag), zoom (scroll)
 //! and back to the front view (double click).
 
 use std::sync::Arc;
@@ -9,6 +9,7 @@ use crate::render::{FaceRenderer, OffscreenTarget, OrbitCamera, RenderSettings};
 use crate::stage::{Stage, framing_camera, side_by_side};
 
 use super::Side;
+use super::flat::{FlatImage, FlatPainter, pixel_size};
 
 /// Radians of orbit per point dragged.
 const ORBIT_PER_POINT: f32 = 0.008;
@@ -30,22 +31,25 @@ fn window_samples(device_type: wgpu::DeviceType) -> u32 {
 pub struct Viewport {
     renderer: FaceRenderer,
     target: Option<OffscreenTarget>,
-    texture: Option<egui::TextureId>,
+    flat: FlatPainter,
+    /// The target's colour texture, as the window copies it.
+    image: Option<FlatImage>,
     stages: [Option<Stage>; 2],
     camera: Option<OrbitCamera>,
     weights: Vec<f32>,
 }
 
 impl Viewport {
-    /// Pipelines on the window's device.
-    pub fn new(render_state: &egui_wgpu::RenderState) -> Self {
+    /// Pipelines on the window's device; `flat` copies the view into the window.
+    pub fn new(render_state: &egui_wgpu::RenderState, flat: FlatPainter) -> Self {
         Self {
             renderer: FaceRenderer::new(
                 &render_state.device,
                 window_samples(render_state.adapter.get_info().device_type),
             ),
             target: None,
-            texture: None,
+            flat,
+            image: None,
             stages: [None, None],
             camera: None,
             weights: Vec::new(),
@@ -96,9 +100,7 @@ impl Viewport {
             .get_or_insert_with(|| framing_camera(main.rig()));
         steer(camera, &response, ui);
 
-        let ppp = ui.ctx().pixels_per_point();
-        let width = (rect.width() * ppp).round().max(1.0) as u32;
-        let height = (rect.height() * ppp).round().max(1.0) as u32;
+        let (width, height) = pixel_size(rect, ui.ctx().pixels_per_point());
         if self
             .target
             .as_ref()
@@ -106,22 +108,7 @@ impl Viewport {
         {
             let target = OffscreenTarget::new(device, width, height, self.renderer.sample_count())
                 .map_err(|e| e.to_string())?;
-            let mut egui_renderer = render_state.renderer.write();
-            match self.texture {
-                Some(id) => egui_renderer.update_egui_texture_from_wgpu_texture(
-                    device,
-                    target.encoded_view(),
-                    wgpu::FilterMode::Linear,
-                    id,
-                ),
-                None => {
-                    self.texture = Some(egui_renderer.register_native_texture(
-                        device,
-                        target.encoded_view(),
-                        wgpu::FilterMode::Linear,
-                    ));
-                }
-            }
+            self.image = Some(self.flat.prepare_image(device, target.encoded_view()));
             self.target = Some(target);
         }
 
@@ -150,8 +137,8 @@ impl Viewport {
         self.renderer
             .render(queue, &mut encoder, target, &slots, settings);
         queue.submit([encoder.finish()]);
-        if let Some(id) = self.texture {
-            egui::Image::new(egui::load::SizedTexture::new(id, rect.size())).paint_at(ui, rect);
+        if let Some(image) = &self.image {
+            ui.painter().add(self.flat.image(rect, image));
         }
         if count == 2 {
             let x = rect.center().x;

@@ -148,8 +148,8 @@ impl OffscreenTarget {
         self.height
     }
 
-    /// The colour texture seen as plain (not sRGB-decoding) 8-bit values: what egui samples,
-    /// since egui blends in gamma space and expects `Rgba8Unorm` textures.
+    /// The colour texture seen as plain (not sRGB-decoding) 8-bit values: what the player window
+    /// copies, since egui blends in gamma space and expects `Rgba8Unorm` textures.
     pub fn encoded_view(&self) -> &wgpu::TextureView {
         &self.encoded_view
     }
