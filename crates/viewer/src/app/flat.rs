@@ -1,9 +1,9 @@
 //! Flat fills and 1:1 image copies drawn inside egui's render pass by paint callbacks.
 //!
-//! egui-wgpu draws every shape with one fragment shader whose texture paths (filtered sampling
-//! and a hand-filtered one with wrap modes) a software rasterizer executes for every pixel: on
-//! lavapipe a plain rectangle costs about 33 ns per pixel through it, so the player window's
-//! panel backgrounds and the 3D view's image took most of its frame. These pipelines paint the
+//! egui-wgpu draws every shape with one fragment shader (a texture sample, and a hand-filtered
+//! path and dithering behind uniform branches): on lavapipe a plain rectangle costs about 33 ns
+//! per pixel through it, nine times the 3D view's opaque backdrop, so the player window's panel
+//! backgrounds and the 3D view's image took most of its frame. These pipelines paint the
 //! same pixels with a fragment stage that returns a constant or loads one texel. The player uses
 //! them for its large opaque areas wherever it has a wgpu renderer; egui's blending is kept, so
 //! the window looks the same.

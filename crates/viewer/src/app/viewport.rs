@@ -1,6 +1,6 @@
 //! The 3D view: the clips' stages drawn by the face renderer into an offscreen texture that the
-//! window copies in (`flat`), with orbit (left drag), pan (right or middle drag, or shift + left drag), zoom (scroll)
-//! and back to the front view (double click).
+//! window copies in (`flat`), with orbit (left drag), pan (right or middle drag, or shift + left
+//! drag), zoom (scroll) and back to the front view (double click).
 
 use std::sync::Arc;
 
