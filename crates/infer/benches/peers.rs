@@ -19,9 +19,10 @@
 //! that both sides read. Each measurement runs in its own process: the official `predict` with
 //! `torch.set_num_threads(N)`, and the port (this binary with `--child`) on a rayon pool of N
 //! threads. Printed per model, mode, length and thread count: wall seconds of `predict` (model
-//! loading excluded), the ratio official / port, peak resident memory of each process, and, at
-//! the first thread count, the port's largest and mean absolute difference from the official
-//! prediction.
+//! loading excluded), the ratio official / port, the port's multiply-adds and its arithmetic
+//! floor (those multiply-adds at one core's measured FMA peak on every thread) with the share of
+//! it the port reaches, peak resident memory of each process, and, at the first thread count,
+//! the port's largest and mean absolute difference from the official prediction.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -30,10 +31,12 @@ use std::time::Instant;
 mod common;
 
 use common::{
-    arg, list, load_average, machine, process_cpu_seconds, repo_root, run_json, status_kib,
+    arg, fma_peak, list, load_average, machine, process_cpu_seconds, repo_root, run_json,
+    status_kib,
 };
 use facetalk::audio::load_audio_16k;
 use facetalk::models::{CodeTalkerMode, PeerModel, StyleSelection};
+use facetalk_core::ops::multiply_adds;
 use serde_json::{Value, json};
 
 const SAMPLE_RATE: usize = 16000;
@@ -55,7 +58,7 @@ fn child(args: &[String]) {
         .num_threads(threads)
         .build_global()
         .expect("a rayon pool");
-    let (start, start_cpu) = (Instant::now(), process_cpu_seconds());
+    let (start, start_cpu, start_macs) = (Instant::now(), process_cpu_seconds(), multiply_adds());
     let motion = model
         .predict(&audio, StyleSelection::Subject(0), mode)
         .expect("predict");
@@ -63,7 +66,7 @@ fn child(args: &[String]) {
     let cpu_seconds = process_cpu_seconds() - start_cpu;
     let mut result = json!({
         "seconds": seconds, "cpu_seconds": cpu_seconds, "frames": motion.frame_count(),
-        "hwm_kib": status_kib("VmHWM:"),
+        "hwm_kib": status_kib("VmHWM:"), "multiply_adds": multiply_adds() - start_macs,
     });
     if let Some(reference) = arg(args, "--compare") {
         let file = std::fs::File::open(&reference).expect("the official prediction");
@@ -186,10 +189,18 @@ fn main() {
         git_head(&official.join("CodeTalker")),
         work.display()
     );
+    // Other tenants of a shared machine only ever lower a reading: the best of three.
+    let (peak, isa) = (0..3)
+        .map(|_| fma_peak())
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .unwrap_or((f64::NAN, "none"));
     println!(
-        "| model | mode | audio | frames | threads | official s | port s | speed-up | official peak MiB | port peak MiB | port max / mean \\|Δ\\| vs official |"
+        "one core's FMA peak ({isa}, best of three readings): {peak:.1} GFLOP/s. The port's floor: its multiply-adds (counted by `facetalk_core::ops::multiply_adds`) at that peak on every thread.\n"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!(
+        "| model | mode | audio | frames | threads | official s | port s | speed-up | port GMAC | port floor s | floor / port | official peak MiB | port peak MiB | port max / mean \\|Δ\\| vs official |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for model in &models {
         let model_dir = work.join(model);
         let model_text = model_dir.to_str().expect("a UTF-8 path");
@@ -259,10 +270,13 @@ fn main() {
                         "–".into()
                     };
                     let mode_text = if model == "codetalker" { mode } else { "–" };
+                    let gmac = port["multiply_adds"].as_f64().unwrap_or(f64::NAN) / 1e9;
+                    let floor = 2.0 * gmac / (peak * t as f64);
                     println!(
-                        "| {model} | {mode_text} | {s} s | {} | {t} | {official_s:.2} | {port_s:.2} | {:.1}× | {:.0} | {:.0} | {diff} |",
+                        "| {model} | {mode_text} | {s} s | {} | {t} | {official_s:.2} | {port_s:.2} | {:.1}× | {gmac:.1} | {floor:.2} | {:.0} % | {:.0} | {:.0} | {diff} |",
                         port["frames"],
                         official_s / port_s,
+                        100.0 * floor / port_s,
                         mib(&reference["peak_kib"]),
                         mib(&port["hwm_kib"]),
                     );

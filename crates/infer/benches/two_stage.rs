@@ -36,7 +36,8 @@ use std::time::{Duration, Instant};
 mod common;
 
 use common::{
-    arg, list, load_average, machine, process_cpu_seconds, repo_root, run_json, status_kib,
+    arg, fma_peak, list, load_average, machine, process_cpu_seconds, rate, repo_root, run_json,
+    status_kib,
 };
 use facetalk::audio::load_audio_16k;
 use facetalk::models::two_stage::{Animation, TwoStageModel};
@@ -45,14 +46,6 @@ use facetalk_core::ops::{InvariantLinear, f16};
 use serde_json::{Value, json};
 
 const SAMPLE_RATE: usize = 16000;
-
-/// CPU time of the calling thread in seconds.
-fn thread_cpu_seconds() -> f64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
-        .map_or(f64::NAN, |ns| ns / 1e9)
-}
 
 /// The first `seconds` of the raw little-endian `f32` samples at `path`, read a block at a time
 /// (reading the whole file first would hold it twice, a peak the child's memory figures would
@@ -224,93 +217,6 @@ fn run_python(python: &Path, module_args: &[&str]) -> Result<String, String> {
         return Err(String::from_utf8_lossy(&out.stderr).into_owned());
     }
     Ok(String::from_utf8_lossy(&out.stdout).into_owned())
-}
-
-/// The GFLOP/s of `f`, which performs `flops` floating-point operations, over at least `min` of
-/// this thread's CPU time (so that other processes on the machine do not count). The clock (a
-/// `/proc` read of some microseconds) is read once per batch of calls lasting at least 2 ms, so
-/// that reading it does not count against small products.
-fn rate(flops: f64, min: Duration, mut f: impl FnMut()) -> f64 {
-    f();
-    let mut batch = 1u32;
-    loop {
-        let t = thread_cpu_seconds();
-        for _ in 0..batch {
-            f();
-        }
-        if thread_cpu_seconds() - t >= 2e-3 {
-            break;
-        }
-        batch *= 2;
-    }
-    let mut runs = 0u32;
-    let start = thread_cpu_seconds();
-    while thread_cpu_seconds() - start < min.as_secs_f64() {
-        for _ in 0..batch {
-            f();
-        }
-        runs += batch;
-    }
-    flops * f64::from(runs) / (thread_cpu_seconds() - start) / 1e9
-}
-
-/// Independent fused multiply-adds in registers: one core's FMA peak (GFLOP/s) and its width.
-fn fma_peak() -> (f64, &'static str) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        #[target_feature(enable = "avx512f")]
-        fn avx512(iterations: usize) -> f32 {
-            use std::arch::x86_64::*;
-            let mut acc = [_mm512_set1_ps(0.0); 12];
-            let a = _mm512_set1_ps(0.999_999);
-            let b = _mm512_set1_ps(1e-7);
-            for _ in 0..iterations {
-                for v in acc.iter_mut() {
-                    *v = _mm512_fmadd_ps(*v, a, b);
-                }
-            }
-            acc.iter().map(|v| _mm512_reduce_add_ps(*v)).sum()
-        }
-        #[target_feature(enable = "avx2,fma")]
-        fn avx2(iterations: usize) -> f32 {
-            use std::arch::x86_64::*;
-            let mut acc = [_mm256_set1_ps(0.0); 12];
-            let a = _mm256_set1_ps(0.999_999);
-            let b = _mm256_set1_ps(1e-7);
-            for _ in 0..iterations {
-                for v in acc.iter_mut() {
-                    *v = _mm256_fmadd_ps(*v, a, b);
-                }
-            }
-            let mut lanes = [0.0f32; 8];
-            let mut sum = 0.0;
-            for v in acc {
-                // SAFETY: `lanes` holds 8 floats.
-                unsafe { _mm256_storeu_ps(lanes.as_mut_ptr(), v) };
-                sum += lanes.iter().sum::<f32>();
-            }
-            sum
-        }
-        let iterations = 2_000_000;
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            let flops = (iterations * 12 * 16 * 2) as f64;
-            // SAFETY: AVX-512F was detected.
-            let g = rate(flops, Duration::from_millis(300), || {
-                std::hint::black_box(unsafe { avx512(std::hint::black_box(iterations)) });
-            });
-            return (g, "AVX-512");
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            let flops = (iterations * 12 * 8 * 2) as f64;
-            // SAFETY: AVX2 and FMA were detected.
-            let g = rate(flops, Duration::from_millis(300), || {
-                std::hint::black_box(unsafe { avx2(std::hint::black_box(iterations)) });
-            });
-            return (g, "AVX2");
-        }
-    }
-    (0.0, "none")
 }
 
 fn filled(len: usize, seed: f32) -> Vec<f32> {

@@ -22,6 +22,7 @@
 use half::f16;
 use rayon::prelude::*;
 
+use super::multiply_adds::count_product;
 use crate::tensor::{ShapeError, Tensor};
 
 /// Output columns per weight vector of the kernels (and the padding granularity of panels).
@@ -288,6 +289,7 @@ impl InvariantLinear {
 
     fn compute(&self, x: &[f32], rows: usize, out: &mut [f32]) {
         let n = self.out_features;
+        count_product(rows, n, self.in_features);
         if rows == 0 || n == 0 {
             return;
         }

@@ -5,6 +5,7 @@
 //! results are bit-identical whatever the thread count.
 
 use super::matvec::matvec;
+use super::multiply_adds::count_product;
 use crate::tensor::{ShapeError, Tensor};
 
 /// Products smaller than this many multiply-adds run on the calling thread.
@@ -112,6 +113,7 @@ pub(crate) fn gemm_into(
         }
         return;
     }
+    count_product(m, n, k);
     let threads = rayon::current_num_threads();
     let parallelism = if threads > 1 && m * n * k >= PARALLEL_MIN_MACS {
         gemm::Parallelism::Rayon(threads)
@@ -211,6 +213,7 @@ pub fn linear(x: &Tensor, weight: &Tensor, bias: Option<&Tensor>) -> Result<Tens
         out.add_row_assign(bias.data())?;
     }
     if m <= MATVEC_MAX_ROWS {
+        count_product(m, n, k);
         for (row, dst) in x.rows().zip(out.data_mut().chunks_exact_mut(n.max(1))) {
             matvec(weight.data(), row, dst, bias.is_some());
         }

@@ -12,6 +12,7 @@ pub mod interpolate;
 pub mod invariant_linear;
 pub mod matmul;
 mod matvec;
+pub mod multiply_adds;
 pub mod norm;
 
 pub use activation::{Activation, gelu_erf, gelu_tanh, softmax_last_dim};
@@ -23,4 +24,5 @@ pub use half::f16;
 pub use interpolate::linear_interpolate_time;
 pub use invariant_linear::{InvariantLinear, WeightStorage};
 pub use matmul::{linear, matmul, matmul_transposed};
+pub use multiply_adds::multiply_adds;
 pub use norm::{group_norm, instance_norm_time, layer_norm};
