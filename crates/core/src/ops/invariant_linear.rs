@@ -537,7 +537,8 @@ mod x86 {
         }
     }
 
-    /// The panel with 16-lane vectors: 4 rows × 4 vectors, single rows up to 8 vectors.
+    /// The panel with 16-lane vectors: blocks of 6 rows × 4 vectors, then of 4 rows, then the
+    /// last 1–3 rows together (single rows up to 8 vectors).
     ///
     /// # Safety
     /// The CPU must support AVX-512F; `job.x` must hold `rows · k` values and `job.panel`
@@ -549,8 +550,22 @@ mod x86 {
         out: &mut OutView,
     ) {
         let pw = job.panel_width;
-        let full = rows / 4 * 4;
-        for r0 in (0..full).step_by(4) {
+        // Blocks of 6 rows × 4 vectors (24 accumulators of the 32 registers: 6 broadcasts and 4
+        // loads feed 24 FMAs), then at most one block of 4 rows.
+        let six = rows / 6 * 6;
+        for r0 in (0..six).step_by(6) {
+            let mut c0 = 0;
+            while c0 + 64 <= pw {
+                // SAFETY: rows r0..r0+6 and columns c0..c0+64 lie inside the operands.
+                c0 += unsafe { block512::<W, 6, 4>(job, r0, c0, out) };
+            }
+            while c0 < pw {
+                // SAFETY: as above, 16 columns.
+                c0 += unsafe { block512::<W, 6, 1>(job, r0, c0, out) };
+            }
+        }
+        let full = if rows - six >= 4 { six + 4 } else { six };
+        for r0 in (six..full).step_by(4) {
             let mut c0 = 0;
             while c0 + 64 <= pw {
                 // SAFETY: rows r0..r0+4 and columns c0..c0+64 lie inside the operands.
@@ -652,8 +667,8 @@ mod x86 {
         unsafe { panel_avx2_body(job, rows, out) }
     }
 
-    /// The panel with 8-lane vectors: blocks of 4 rows × 2 vectors, then the last 1–3 rows
-    /// together (8, 4 or 2 vectors). Inlined into the entry points above, which enable the
+    /// The panel with 8-lane vectors: blocks of 6 and then of 4 rows × 2 vectors, then the last
+    /// 1–3 rows together (8, 4 or 2 vectors). Inlined into the entry points above, which enable the
     /// target features.
     ///
     /// # Safety
@@ -662,8 +677,18 @@ mod x86 {
     #[inline(always)]
     unsafe fn panel_avx2_body<W: Vector>(job: &PanelJob<W>, rows: usize, out: &mut OutView) {
         let pw = job.panel_width;
-        let full = rows / 4 * 4;
-        for r0 in (0..full).step_by(4) {
+        // Blocks of 6 rows × 2 vectors (12 accumulators of the 16 registers), then at most one
+        // block of 4 rows.
+        let six = rows / 6 * 6;
+        for r0 in (0..six).step_by(6) {
+            let mut c0 = 0;
+            while c0 < pw {
+                // SAFETY: rows r0..r0+6 and columns c0..c0+16 (panels are multiples of 16).
+                c0 += unsafe { block256::<W, 6, 2>(job, r0, c0, out) };
+            }
+        }
+        let full = if rows - six >= 4 { six + 4 } else { six };
+        for r0 in (six..full).step_by(4) {
             let mut c0 = 0;
             while c0 < pw {
                 // SAFETY: rows r0..r0+4 and columns c0..c0+16 (panels are multiples of 16).
