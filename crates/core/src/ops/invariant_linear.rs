@@ -34,7 +34,7 @@ pub const PANEL: usize = 128;
 /// Products smaller than this many multiply-adds run on the calling thread.
 const PARALLEL_MIN_MACS: usize = 1 << 18;
 
-/// Rows per task when a product is split over threads by rows.
+/// Products of more rows than this are split over threads by rows; fewer, by panels.
 const PARALLEL_ROWS: usize = 16;
 
 /// How an [`InvariantLinear`] stores its packed weights.
@@ -295,8 +295,11 @@ impl InvariantLinear {
         }
         let isa = detect_isa(self.storage());
         let macs = rows * n * self.in_features;
-        let chunk_rows = PARALLEL_ROWS;
-        if rayon::current_num_threads() > 1 && macs >= PARALLEL_MIN_MACS && rows > chunk_rows {
+        // One task per thread, in whole 6-row blocks: each task reads all of the weights, so
+        // more tasks would only read them more often (the split does not change any row's bits).
+        let threads = rayon::current_num_threads();
+        let chunk_rows = rows.div_ceil(threads).div_ceil(6).max(1) * 6;
+        if threads > 1 && macs >= PARALLEL_MIN_MACS && rows > PARALLEL_ROWS {
             x.par_chunks(chunk_rows * self.in_features)
                 .zip(out.par_chunks_mut(chunk_rows * n))
                 .for_each(|(xc, oc)| self.compute_serial(isa, xc, oc.len() / n, oc));
@@ -623,18 +626,23 @@ mod x86 {
                 *v = unsafe { _mm512_loadu_ps(job.bias.as_ptr().add(c0 + 16 * j)) };
             }
         }
+        // Each row's start and the panel row's, advanced by pointer steps in the loop (no index
+        // arithmetic there: debug builds check every multiply).
+        let rows_x: [*const f32; MR] = std::array::from_fn(|r| unsafe { x.add((r0 + r) * k) });
+        let mut wp = unsafe { panel.add(c0) };
         for p in 0..k {
-            let wp = unsafe { panel.add(p * pw + c0) };
             let mut w = [_mm512_setzero_ps(); NR];
             for (j, wj) in w.iter_mut().enumerate() {
                 *wj = unsafe { W::load16(wp.add(16 * j)) };
             }
-            for (r, row) in acc.iter_mut().enumerate() {
-                let b = _mm512_set1_ps(unsafe { *x.add((r0 + r) * k + p) });
+            for (row, &xr) in acc.iter_mut().zip(&rows_x) {
+                let b = _mm512_set1_ps(unsafe { *xr.add(p) });
                 for (v, &wj) in row.iter_mut().zip(&w) {
                     *v = _mm512_fmadd_ps(b, wj, *v);
                 }
             }
+            // Past the last panel row after the last step, never read: `wrapping_add`.
+            wp = wp.wrapping_add(pw);
         }
         let mut lanes = [0.0f32; 16];
         for (r, row) in acc.iter().enumerate() {
@@ -738,18 +746,22 @@ mod x86 {
                 *v = unsafe { _mm256_loadu_ps(job.bias.as_ptr().add(c0 + 8 * j)) };
             }
         }
+        // As in `block512`: pointer steps, no index arithmetic in the loop.
+        let rows_x: [*const f32; MR] = std::array::from_fn(|r| unsafe { x.add((r0 + r) * k) });
+        let mut wp = unsafe { panel.add(c0) };
         for p in 0..k {
-            let wp = unsafe { panel.add(p * pw + c0) };
             let mut w = [unsafe { _mm256_setzero_ps() }; NR];
             for (j, wj) in w.iter_mut().enumerate() {
                 *wj = unsafe { W::load8(wp.add(8 * j)) };
             }
-            for (r, row) in acc.iter_mut().enumerate() {
-                let b = unsafe { _mm256_set1_ps(*x.add((r0 + r) * k + p)) };
+            for (row, &xr) in acc.iter_mut().zip(&rows_x) {
+                let b = unsafe { _mm256_set1_ps(*xr.add(p)) };
                 for (v, &wj) in row.iter_mut().zip(&w) {
                     *v = unsafe { _mm256_fmadd_ps(b, wj, *v) };
                 }
             }
+            // Past the last panel row after the last step, never read: `wrapping_add`.
+            wp = wp.wrapping_add(pw);
         }
         let mut lanes = [0.0f32; 8];
         for (r, row) in acc.iter().enumerate() {

@@ -4,12 +4,15 @@
 use facetalk_core::ops;
 use facetalk_core::{ShapeError, Tensor, WeightsError, WeightsPrefix};
 
+use super::ModelError;
+
 /// PyTorch's `nn.Linear(in_features, out_features, bias)`: tensors `weight [out, in]` and, with a
-/// bias, `bias [out]`.
+/// bias, `bias [out]`, packed at load into the panels of [`ops::InvariantLinear`], whose products
+/// of any number of rows are several times faster than an unpacked matrix product on the peers'
+/// shapes (docs/peers.md) and give each row the same bits however rows are batched.
 #[derive(Clone, Debug)]
 pub struct Linear {
-    weight: Tensor,
-    bias: Option<Tensor>,
+    layer: ops::InvariantLinear,
 }
 
 impl Linear {
@@ -19,53 +22,43 @@ impl Linear {
         in_features: usize,
         out_features: usize,
         bias: bool,
-    ) -> Result<Self, WeightsError> {
+    ) -> Result<Self, ModelError> {
         let weight = w.get("weight", &[out_features, in_features])?;
         let bias = if bias {
             Some(w.get("bias", &[out_features])?)
         } else {
             None
         };
-        Ok(Self { weight, bias })
+        Ok(Self::from_parts(weight, bias)?)
     }
 
     /// A layer from tensors already in memory (`weight [out, in]`, `bias [out]`).
     pub fn from_parts(weight: Tensor, bias: Option<Tensor>) -> Result<Self, ShapeError> {
-        let (out_features, _) = weight.dims2("Linear::from_parts")?;
-        if let Some(b) = &bias
-            && b.shape() != [out_features]
-        {
-            return Err(ShapeError::new(
-                "Linear::from_parts",
-                format!(
-                    "bias {:?} does not fit weight {:?}",
-                    b.shape(),
-                    weight.shape()
-                ),
-            ));
-        }
-        Ok(Self { weight, bias })
+        Ok(Self {
+            layer: ops::InvariantLinear::new(&weight, bias.as_ref())?,
+        })
     }
 
     /// `x · weightᵀ + bias` for `x: [m, in]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor, ShapeError> {
-        ops::linear(x, &self.weight, self.bias.as_ref())
+        let (rows, _) = x.dims2("Linear::forward")?;
+        let out = self.layer.forward(x.data())?;
+        Tensor::from_vec([rows, self.layer.out_features()], out)
     }
 
     /// The layer applied to one row of `in` values.
     pub fn forward_row(&self, x: &[f32]) -> Result<Vec<f32>, ShapeError> {
-        let row = Tensor::from_vec([1, x.len()], x.to_vec())?;
-        Ok(self.forward(&row)?.into_vec())
+        self.layer.forward(x)
     }
 
     /// Number of inputs.
     pub fn in_features(&self) -> usize {
-        self.weight.last_dim()
+        self.layer.in_features()
     }
 
     /// Number of outputs.
     pub fn out_features(&self) -> usize {
-        self.weight.shape()[0]
+        self.layer.out_features()
     }
 }
 
