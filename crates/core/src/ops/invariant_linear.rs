@@ -303,7 +303,13 @@ impl InvariantLinear {
             x.par_chunks(chunk_rows * self.in_features)
                 .zip(out.par_chunks_mut(chunk_rows * n))
                 .for_each(|(xc, oc)| self.compute_serial(isa, xc, oc.len() / n, oc));
-        } else if rayon::current_num_threads() > 1 && macs >= PARALLEL_MIN_MACS {
+        } else if threads > 1 && macs >= PARALLEL_MIN_MACS && rows == 1 {
+            // One row: its panels' columns are contiguous, each written where it belongs.
+            out.par_chunks_mut(PANEL).enumerate().for_each(|(i, part)| {
+                let width = part.len();
+                self.panel_rows(isa, x, 1, i * PANEL, part, width);
+            });
+        } else if threads > 1 && macs >= PARALLEL_MIN_MACS {
             // Few rows of a wide product: split the output columns by panel instead.
             let panel_starts: Vec<usize> = (0..n).step_by(PANEL).collect();
             let results: Vec<(usize, Vec<f32>)> = panel_starts
