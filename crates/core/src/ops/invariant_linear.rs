@@ -295,11 +295,11 @@ impl InvariantLinear {
         }
         let isa = detect_isa(self.storage());
         let macs = rows * n * self.in_features;
-        // One task per thread, in whole 6-row blocks: each task reads all of the weights, so
-        // more tasks would only read them more often (the split does not change any row's bits).
         let threads = rayon::current_num_threads();
-        let chunk_rows = rows.div_ceil(threads).div_ceil(6).max(1) * 6;
         if threads > 1 && macs >= PARALLEL_MIN_MACS && rows > PARALLEL_ROWS {
+            // One task per thread, in whole 6-row blocks: each task reads all of the weights, so
+            // more tasks would only read them more often (the split changes no row's bits).
+            let chunk_rows = rows.div_ceil(threads).div_ceil(6).max(1) * 6;
             x.par_chunks(chunk_rows * self.in_features)
                 .zip(out.par_chunks_mut(chunk_rows * n))
                 .for_each(|(xc, oc)| self.compute_serial(isa, xc, oc.len() / n, oc));
@@ -563,28 +563,16 @@ mod x86 {
         // loads feed 24 FMAs), then at most one block of 4 rows.
         let six = rows / 6 * 6;
         for r0 in (0..six).step_by(6) {
-            let mut c0 = 0;
-            while c0 + 64 <= pw {
-                // SAFETY: rows r0..r0+6 and columns c0..c0+64 lie inside the operands.
-                c0 += unsafe { block512::<W, 6, 4>(job, r0, c0, out) };
-            }
-            while c0 < pw {
-                // SAFETY: as above, 16 columns.
-                c0 += unsafe { block512::<W, 6, 1>(job, r0, c0, out) };
-            }
+            // SAFETY: rows r0..r0+6 lie inside the operands.
+            unsafe { rows512::<W, 6>(job, r0, out) };
         }
-        let full = if rows - six >= 4 { six + 4 } else { six };
-        for r0 in (six..full).step_by(4) {
-            let mut c0 = 0;
-            while c0 + 64 <= pw {
-                // SAFETY: rows r0..r0+4 and columns c0..c0+64 lie inside the operands.
-                c0 += unsafe { block512::<W, 4, 4>(job, r0, c0, out) };
-            }
-            while c0 < pw {
-                // SAFETY: as above, 16 columns.
-                c0 += unsafe { block512::<W, 4, 1>(job, r0, c0, out) };
-            }
-        }
+        let full = if rows - six >= 4 {
+            // SAFETY: rows six..six+4 lie inside the operands.
+            unsafe { rows512::<W, 4>(job, six, out) };
+            six + 4
+        } else {
+            six
+        };
         // The last one to three rows in one pass over the weights (products of few rows, as a
         // stream's frames are, are bound by the bytes of weight they read), with as many
         // independent accumulators as the registers allow (fewer chains are latency-bound).
@@ -607,6 +595,24 @@ mod x86 {
                 (_, 2..=3) => unsafe { block512::<W, 3, 2>(job, r, c0, out) },
                 (_, _) => unsafe { block512::<W, 3, 1>(job, r, c0, out) },
             };
+        }
+    }
+
+    /// Every panel column of rows `r0 .. r0 + MR`: blocks of 4 vectors, then single vectors.
+    ///
+    /// # Safety
+    /// AVX-512F; rows `r0 .. r0 + MR` of `job.x` exist.
+    #[target_feature(enable = "avx512f")]
+    unsafe fn rows512<W: Vector, const MR: usize>(job: &PanelJob<W>, r0: usize, out: &mut OutView) {
+        let pw = job.panel_width;
+        let mut c0 = 0;
+        while c0 + 64 <= pw {
+            // SAFETY: the caller's rows; columns c0..c0+64 lie inside the panel.
+            c0 += unsafe { block512::<W, MR, 4>(job, r0, c0, out) };
+        }
+        while c0 < pw {
+            // SAFETY: as above, 16 columns.
+            c0 += unsafe { block512::<W, MR, 1>(job, r0, c0, out) };
         }
     }
 
@@ -695,20 +701,16 @@ mod x86 {
         // block of 4 rows.
         let six = rows / 6 * 6;
         for r0 in (0..six).step_by(6) {
-            let mut c0 = 0;
-            while c0 < pw {
-                // SAFETY: rows r0..r0+6 and columns c0..c0+16 (panels are multiples of 16).
-                c0 += unsafe { block256::<W, 6, 2>(job, r0, c0, out) };
-            }
+            // SAFETY: rows r0..r0+6 lie inside the operands.
+            unsafe { rows256::<W, 6>(job, r0, out) };
         }
-        let full = if rows - six >= 4 { six + 4 } else { six };
-        for r0 in (six..full).step_by(4) {
-            let mut c0 = 0;
-            while c0 < pw {
-                // SAFETY: rows r0..r0+4 and columns c0..c0+16 (panels are multiples of 16).
-                c0 += unsafe { block256::<W, 4, 2>(job, r0, c0, out) };
-            }
-        }
+        let full = if rows - six >= 4 {
+            // SAFETY: rows six..six+4 lie inside the operands.
+            unsafe { rows256::<W, 4>(job, six, out) };
+            six + 4
+        } else {
+            six
+        };
         // The last one to three rows in one pass over the weights, as in `panel_avx512`, within
         // AVX2's 16 registers.
         let r = full;
@@ -725,6 +727,20 @@ mod x86 {
                 (2, _) => unsafe { block256::<W, 2, 2>(job, r, c0, out) },
                 (_, _) => unsafe { block256::<W, 3, 2>(job, r, c0, out) },
             };
+        }
+    }
+
+    /// Every panel column of rows `r0 .. r0 + MR` in blocks of 2 vectors. Inlined into the AVX2
+    /// entry points.
+    ///
+    /// # Safety
+    /// AVX2 and FMA (and F16C for `f16`); rows `r0 .. r0 + MR` of `job.x` exist.
+    #[inline(always)]
+    unsafe fn rows256<W: Vector, const MR: usize>(job: &PanelJob<W>, r0: usize, out: &mut OutView) {
+        let mut c0 = 0;
+        while c0 < job.panel_width {
+            // SAFETY: the caller's rows; columns c0..c0+16 (panels are multiples of 16).
+            c0 += unsafe { block256::<W, MR, 2>(job, r0, c0, out) };
         }
     }
 
