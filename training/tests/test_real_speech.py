@@ -179,3 +179,17 @@ def test_deb_data_members(tmp_path):
     deb.write_bytes(b"!<arch>\n" + member("debian-binary", b"2.0\n") + member("control.tar.gz", b"abc")
                     + member("data.tar.gz", body))
     assert open_archive(deb).extractfile("./usr/share/x.txt").read() == b"hello"
+
+
+def test_every_selection_source_has_recordings_and_no_recording_is_in_both_splits():
+    """A misspelt selection source would quietly move its recordings into the test split; each one
+    must name recordings, and no archive member may be in both splits."""
+    from facetalk_train.validate_real import SELECTION_SOURCES
+    from training.real_speech.sources import RECORDINGS
+
+    sources = {r.source for r in RECORDINGS}
+    assert set(SELECTION_SOURCES) <= sources
+    selection = {(r.archive, r.audio) for r in RECORDINGS if r.source in SELECTION_SOURCES}
+    test = {(r.archive, r.audio) for r in RECORDINGS if r.source not in SELECTION_SOURCES}
+    assert selection and test and not selection & test
+    assert len({r.name for r in RECORDINGS}) == len(RECORDINGS)
