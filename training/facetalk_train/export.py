@@ -70,9 +70,14 @@ def lookahead_info(architecture: dict, frontend: dict | None = None) -> dict:
     frontend = frontend or {}
     system = architecture.get("system")
     if system == "voca_style":
-        right = architecture["right_frames"]
-        return {"encoder_frames": 0, "gather_right_frames": right, "decoder_frames": 0,
-                "total_ms": 10.0 * right + 25.0}
+        right, rate = architecture["right_frames"], architecture.get("feature_rate", 100)
+        info = {"encoder_frames": 0, "gather_right_frames": right, "decoder_frames": 0}
+        if frontend.get("type") == "whisper":
+            own = info["frontend_ms"] = WhisperConfig(**frontend.get("whisper", {})).lookahead_ms()
+            info["total_ms"] = None if own is None else own + 1000.0 * right / rate
+        else:
+            info["total_ms"] = 1000.0 * right / rate + 25.0
+        return info
     if enc.get("type", "log_mel") == "log_mel" and system != "vqvae":
         frames, right = enc.get("lookahead_frames", 1), enc.get("right_frames", 2)
         # frame i cross-attends audio frames up to i + align_right, each with the encoder's look-ahead

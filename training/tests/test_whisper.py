@@ -174,3 +174,32 @@ def test_stage2_trains_and_exports_through_the_whisper_front_end(tmp_path, corpu
     x = signal(1.0).numpy()
     motion = animate(model, config, x)
     assert motion.shape == (30, 52) and np.isfinite(motion).all()
+
+
+def test_voca_style_ablation_reads_the_whisper_front_end_at_its_rate(tmp_path, corpus_dir):
+    """The frame-wise ablation on Whisper features: its windows are counted in 50 Hz frames (frame i
+    reads up to feature frame ⌊50·i/30⌋ + right_frames), it trains, exports with the front end, and
+    its look-ahead is the Whisper frame's own plus its right frames at 50 Hz."""
+    from facetalk_train import train_stage2
+    from facetalk_train.export import export_checkpoint, load_exported
+    from facetalk_train.inference import animate
+    from facetalk_train.models import VocaStyle, VocaStyleConfig
+
+    gather = VocaStyle(VocaStyleConfig(n_mels=16, feature_rate=50, window_frames=4, right_frames=2)).gather
+    assert gather.indices(4).tolist() == [[-1, 0, 1, 2], [0, 1, 2, 3], [2, 3, 4, 5], [4, 5, 6, 7]]
+    enc = tiny_encoder()
+    weights = tmp_path / "whisper.safetensors"
+    save_file({k: v.to(torch.float16).to(torch.float32).contiguous() for k, v in enc.state_dict().items()}, str(weights))
+    frontend = {"type": "whisper", "normalization": "causal", "whisper": dict(tiny_config().to_dict(), weights=str(weights))}
+    cfg = {"seed": 0, "out_dir": str(tmp_path / "run"),
+           "data": {"root": str(corpus_dir), "crop_frames": 30, "frontend": frontend},
+           "model": {"system": "voca_style", "n_mels": 16, "feature_rate": 50, "window_frames": 4, "right_frames": 2,
+                     "hidden": 32, "dropout": 0.0},
+           "train": {"batch_size": 4, "lr": 3e-3, "max_steps": 6, "log_every": 2, "val_every": 6}}
+    out = train_stage2.main(cfg)
+    model, config = load_exported(export_checkpoint(out / "checkpoint.pt", tmp_path / "export"))
+    look = config["lookahead"]
+    assert look["frontend_ms"] == pytest.approx(72.5)
+    assert look["total_ms"] == pytest.approx(72.5 + 1000 * 2 / 50)
+    motion = animate(model, config, signal(1.0).numpy())
+    assert motion.shape == (30, 52) and np.isfinite(motion).all()

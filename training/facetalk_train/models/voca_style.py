@@ -1,6 +1,7 @@
 """The ``voca_style`` ablation: a one-stage, frame-wise model in the manner of VOCA.
 
-Each motion frame is predicted from its own audio window alone — no temporal model, no feedback,
+Each motion frame is predicted from its own audio window (of log-mel frames, or of a Whisper front
+end's hidden states: ``n_mels`` and ``feature_rate`` say which) alone — no temporal model, no feedback,
 no codebook: ``FrameGather`` (the same alignment as the default speech encoder, with a wider
 window) → ``layers.0`` Linear + GELU → ``+ style_embedding[s]`` → ``layers.1`` Linear + GELU →
 ``output_proj`` → motion. Loss: ``MSE`` on the motion plus ``velocity_weight`` × the MSE of the
@@ -30,9 +31,10 @@ class VocaStyleConfig:
     motion_dim: int = 52
     n_styles: int = 1
     fps: int = 30
-    n_mels: int = N_MELS
-    window_frames: int = 32  # 320 ms of audio per frame
-    right_frames: int = 14  # centred on the motion frame
+    n_mels: int = N_MELS  # feature width: 80 log-mel bands, or a Whisper front end's 384 dims
+    feature_rate: int = FEATURE_RATE  # feature frames per second: log-mel 100, Whisper 50
+    window_frames: int = 32  # 320 ms of audio per frame at 100 Hz (16 frames at 50 Hz)
+    right_frames: int = 14  # centred on the motion frame (7 at 50 Hz)
     hidden: int = 256
     dropout: float = 0.1
     velocity_weight: float = 1.0
@@ -45,7 +47,7 @@ class VocaStyle(nn.Module):
     def __init__(self, cfg: VocaStyleConfig):
         super().__init__()
         self.cfg = cfg
-        self.gather = FrameGather(cfg.window_frames, cfg.right_frames, cfg.fps, FEATURE_RATE)
+        self.gather = FrameGather(cfg.window_frames, cfg.right_frames, cfg.fps, cfg.feature_rate)
         self.layers = nn.ModuleList(
             [nn.Linear(cfg.window_frames * cfg.n_mels, cfg.hidden), nn.Linear(cfg.hidden, cfg.hidden)]
         )
