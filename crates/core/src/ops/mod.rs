@@ -8,6 +8,7 @@
 pub mod activation;
 pub mod attention;
 pub mod conv;
+pub mod fast_math;
 pub mod interpolate;
 pub mod invariant_linear;
 pub mod matmul;

@@ -11,7 +11,7 @@
 
 use std::ops::Range;
 
-use facetalk_core::ops::{self, Activation, Conv1d, PaddingMode, gelu_tanh};
+use facetalk_core::ops::{self, Activation, Conv1d, PaddingMode};
 use facetalk_core::{Codebook, Quantized, ShapeError, Tensor, WeightsPrefix};
 use serde::{Deserialize, Serialize};
 
@@ -204,9 +204,7 @@ impl Transformer {
                 c.values = values;
             }
             let mut hidden = mlp.l1.forward(&mlp.norm.forward(&x)?)?;
-            for v in hidden.data_mut() {
-                *v = gelu_tanh(*v);
-            }
+            Activation::GeluTanh.apply(&mut hidden);
             x.add_assign(&mlp.l2.forward(&hidden)?)?;
         }
         Ok(x)

@@ -1,95 +1,15 @@
-//! The element-wise and per-row kernels of the two-stage runtime, written so that the compiler
-//! vectorises them (AVX2 when the CPU has it, else the baseline SSE2) with the same operations,
-//! hence the same bits, on every path: `exp`, GELU (erf) and the softmax attention of one query.
+//! The per-row kernels of the two-stage runtime, written so that the compiler vectorises them
+//! (AVX2 when the CPU has it, else the baseline SSE2) with the same operations, hence the same
+//! bits, on every path: the softmax attention of one query, with
+//! [`fast_math::exp`](facetalk_core::ops::fast_math::exp). (GELU is
+//! `facetalk_core::ops::Activation::GeluErf`, vectorised the same way.)
 //!
-//! - `exp`: `2^k·p(r)` with `k = round(x/ln 2)`, `r = x − k·ln 2` (ln 2 in two parts) and the
-//!   degree-7 Taylor polynomial on `|r| ≤ ln 2/2` (relative error below 2e-7); arguments are
-//!   clamped to `[−87.3, 88.3]`, so `exp` of a very negative number is about 1e-38, not 0.
-//! - GELU: `0.5·x·(1 + erf(x/√2))` with erf from Abramowitz & Stegun 7.1.26 (absolute error
-//!   ≤ 1.5e-7), the approximation PyTorch's vectorised CPU kernel uses.
 //! - Attention: per head, `softmax((q·k_j)·scale + bias(h, j))` over the given keys, then the
 //!   weighted sum of the values; dot products in eight partial sums. The softmax denominator and
 //!   the value sums are `f32` chains in key order, or, with [`Query::wide_sums`], `f64` sums in key
 //!   order rounded once per output. Either way a query's result depends only on its own keys.
 
-/// `1/ln 2`.
-const LOG2E: f32 = std::f32::consts::LOG2_E;
-/// `ln 2` split so that `k·LN2_HI` is exact for the `k` of `f32` arguments.
-const LN2_HI: f32 = 0.693_145_75;
-const LN2_LO: f32 = 1.428_606_8e-6;
-/// `1.5·2^23`: adding and subtracting it rounds to the nearest integer.
-const ROUND_MAGIC: f32 = 12_582_912.0;
-
-/// `exp(x)` (see the module documentation).
-#[inline(always)]
-fn exp(x: f32) -> f32 {
-    let x = x.clamp(-87.3, 88.3);
-    let k = (x * LOG2E + ROUND_MAGIC) - ROUND_MAGIC;
-    let r = (x - k * LN2_HI) - k * LN2_LO;
-    let mut p = 1.0 / 5040.0;
-    p = p * r + 1.0 / 720.0;
-    p = p * r + 1.0 / 120.0;
-    p = p * r + 1.0 / 24.0;
-    p = p * r + 1.0 / 6.0;
-    p = p * r + 0.5;
-    p = p * r + 1.0;
-    p = p * r + 1.0;
-    let scale = f32::from_bits(((k as i32 + 127) as u32) << 23);
-    p * scale
-}
-
-/// `erf(x)`, Abramowitz & Stegun 7.1.26.
-#[inline(always)]
-fn erf(x: f32) -> f32 {
-    const P: f32 = 0.327_591_1;
-    const A: [f32; 5] = [
-        0.254_829_6,
-        -0.284_496_74,
-        1.421_413_8,
-        -1.453_152,
-        1.061_405_4,
-    ];
-    let ax = x.abs();
-    let t = 1.0 / (1.0 + P * ax);
-    let poly = ((((A[4] * t + A[3]) * t + A[2]) * t + A[1]) * t + A[0]) * t;
-    (1.0 - poly * exp(-ax * ax)).copysign(x)
-}
-
-#[inline(always)]
-fn gelu_generic(values: &mut [f32]) {
-    for v in values {
-        let x = *v;
-        *v = 0.5 * x * (1.0 + erf(x * std::f32::consts::FRAC_1_SQRT_2));
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn gelu_avx2(values: &mut [f32]) {
-    gelu_generic(values);
-}
-
-fn has_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
-/// GELU (erf) of every value, in place.
-pub fn gelu_in_place(values: &mut [f32]) {
-    #[cfg(target_arch = "x86_64")]
-    if has_avx2() {
-        // SAFETY: AVX2 was detected.
-        unsafe { gelu_avx2(values) };
-        return;
-    }
-    gelu_generic(values);
-}
+use facetalk_core::ops::fast_math::{exp, has_avx2};
 
 /// `Σ a_i·b_i`: eight partial sums over the chunks of eight (products, then sums, unfused),
 /// added as `((s0 + s4) + (s1 + s5)) + ((s2 + s6) + (s3 + s7))`, then the leftover products in
@@ -331,31 +251,6 @@ pub fn attend(query: &Query, scratch: &mut AttendScratch, out: &mut [f32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn exp_is_accurate() {
-        for i in -8000..=8000 {
-            let x = i as f32 * 0.01;
-            let want = f64::from(x).exp();
-            let rel = ((f64::from(exp(x)) - want) / want).abs();
-            assert!(rel < 3e-7, "exp({x}): relative error {rel}");
-        }
-        assert!(exp(-1e9) < 2e-38 && exp(-1e9) >= 0.0);
-    }
-
-    #[test]
-    fn gelu_matches_the_erf_definition() {
-        let mut v: Vec<f32> = (-600..=600).map(|i| i as f32 * 0.01).collect();
-        let x = v.clone();
-        gelu_in_place(&mut v);
-        for (g, x) in v.iter().zip(&x) {
-            let want = facetalk_core::ops::gelu_erf(*x);
-            assert!((g - want).abs() < 5e-7, "gelu({x}) = {g}, want {want}");
-        }
-        let mut portable = x.clone();
-        gelu_generic(&mut portable);
-        assert_eq!(portable, v, "the vectorised and portable paths differ");
-    }
 
     #[test]
     fn attention_weights_sum_to_one_and_paths_agree() {

@@ -11,10 +11,10 @@
 
 use std::ops::Range;
 
-use facetalk_core::ops::InvariantLinear;
+use facetalk_core::ops::{Activation, InvariantLinear};
 use facetalk_core::{ShapeError, Tensor, WeightsPrefix};
 
-use super::kernels::{AttendScratch, Query, attend, gelu_in_place};
+use super::kernels::{AttendScratch, Query, attend};
 use crate::models::ModelError;
 use crate::models::layers::LayerNorm;
 
@@ -315,7 +315,7 @@ impl FeedForward {
     /// The block on every row of `x` (rows of `d`).
     pub fn forward(&self, x: &[f32]) -> Result<Vec<f32>, ShapeError> {
         let mut h = self.linear1.forward(x)?;
-        gelu_in_place(&mut h);
+        Activation::GeluErf.apply_slice(&mut h);
         self.linear2.forward(&h)
     }
 }

@@ -10,11 +10,11 @@
 //! - [`Wav2Vec2SpeechEncoder`]: the Hugging Face layout of [`crate::models::wav2vec2`] under
 //!   `speech_encoder.`, its CNN features resampled to the `T` motion frames (whole clips only).
 
-use facetalk_core::ops::InvariantLinear;
+use facetalk_core::ops::{Activation, InvariantLinear};
 use facetalk_core::{Tensor, Weights};
 
 use super::config::{LogMelEncoderConfig, Wav2Vec2EncoderConfig};
-use super::kernels::gelu_in_place;
+
 use super::layers::{
     Band, Bias, Distance, EncoderLayer, EncoderLayerState, LN_EPS, load_linear, neg_alibi_slopes,
     norm_rows,
@@ -152,7 +152,7 @@ impl LogMelSpeechEncoder {
             state.mel_first += drop;
         }
         let mut x = self.input_proj.forward(&gathered)?;
-        gelu_in_place(&mut x);
+        Activation::GeluErf.apply_slice(&mut x);
         let bias = Bias {
             neg_slopes: &self.neg_slopes,
             distance: Distance::Symmetric,

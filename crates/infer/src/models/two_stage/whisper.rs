@@ -32,12 +32,12 @@
 //! [`WhisperConfig::samples_needed`] gives `320·(j + n_layers·lookahead_frames) + 520` samples,
 //! `32.5 + 20·n_layers·lookahead_frames` ms past the frame.
 
-use facetalk_core::ops::InvariantLinear;
+use facetalk_core::ops::{Activation, InvariantLinear};
 use facetalk_core::{Tensor, WeightsPrefix};
 use serde::Deserialize;
 
 use super::config::Normalization;
-use super::kernels::gelu_in_place;
+
 use super::layers::{
     Band, EncoderLayer, EncoderLayerState, FeedForward, LN_EPS, MultiHeadAttention, load_linear,
     norm_rows,
@@ -668,7 +668,7 @@ fn conv_frames(
         }
     }
     let mut y = conv.linear.forward(&cols)?;
-    gelu_in_place(&mut y);
+    Activation::GeluErf.apply_slice(&mut y);
     Ok(y)
 }
 
