@@ -21,7 +21,8 @@
 # Independent chains run side by side: the default model (stage 1 → stage 2), the one-stage
 # ablations (no_codebook → voca_style) and the vertex-space model (stage 1 → stage 2). The runs are
 # single-threaded (train.num_threads = 1) except those on the distilled front end
-# (configs/stage2_whisper_quiet*.json: 2 threads, as their recorded runs were trained).
+# (configs/stage2_whisper_quiet*.json and the *_whisper_quiet_lead ablations: 2 threads, as their
+# recorded runs were trained).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 CORPUS=${1:-training/data/corpus}
@@ -39,21 +40,25 @@ default_chain() {
     --set train.keep_checkpoints=true "$@"
   select_on_real_speech two_stage_whisper_quiet_lead
   # What ships (assets/model): the chosen checkpoint fine-tuned with the frames weighted by their
-  # jawOpen (data.open_weight 40), that run's checkpoint chosen on real speech.
-  stage stage2 stage2_whisper_quiet_lead_ow40 two_stage_whisper_quiet_lead_ow40 \
+  # seal (data.closure_weight 10) and jawOpen (data.open_weight 40), that run's checkpoint chosen
+  # on real speech.
+  stage stage2 stage2_whisper_quiet_lead_cw10_ow40 two_stage_whisper_quiet_lead_cw10_ow40 \
     --set "init_checkpoint=$(chosen_checkpoint two_stage_whisper_quiet_lead)" "$@"
-  select_on_real_speech two_stage_whisper_quiet_lead_ow40
+  select_on_real_speech two_stage_whisper_quiet_lead_cw10_ow40
   # the log-mel front end (assets/model_logmel, the fast option) against the same prior
   [ "${DEFAULT_ONLY:-0}" = 1 ] || { STAGE1=stage1_arkit stage stage2 stage2_arkit two_stage "$@" && export_model two_stage; }
 }
 if [ "${DEFAULT_ONLY:-0}" = 1 ]; then
   time default_chain "$@"
-  echo "default model (assets/model): $OUT/export/two_stage_whisper_quiet_lead_ow40"
+  echo "default model (assets/model): $OUT/export/two_stage_whisper_quiet_lead_cw10_ow40"
   exit 0
 fi
 ablation_chain() {
-  stage stage2 stage2_whisper_quiet no_codebook_whisper_quiet --set model.system=no_codebook \
-    --set train.keep_checkpoints=true "$@" && select_on_real_speech no_codebook_whisper_quiet
+  # the ablations on the default's front end and data (quiet lead-ins), chosen the same way
+  stage stage2 stage2_whisper_quiet_lead no_codebook_whisper_quiet_lead --set model.system=no_codebook \
+    --set train.keep_checkpoints=true "$@" && select_on_real_speech no_codebook_whisper_quiet_lead
+  stage stage2 voca_style_whisper_quiet_lead voca_style_whisper_quiet_lead "$@" \
+    && select_on_real_speech voca_style_whisper_quiet_lead
   stage stage2 no_codebook no_codebook "$@" && export_model no_codebook
   stage stage2 voca_style voca_style "$@" && export_model voca_style
 }
@@ -61,6 +66,8 @@ vertex_chain() {
   stage stage1 stage1_vertex stage1_vertex "$@"
   STAGE1=stage1_vertex stage stage2 stage2_vertex two_stage_vertex "$@"
   export_model two_stage_vertex
+  STAGE1=stage1_vertex stage stage2 stage2_vertex_whisper_quiet_lead two_stage_vertex_whisper_quiet_lead "$@"
+  select_on_real_speech two_stage_vertex_whisper_quiet_lead
 }
 SECONDS=0
 default_chain "$@" & a=$!
@@ -71,8 +78,10 @@ for pid in $a $b $c; do wait "$pid" || status=1; done
 echo "training: ${SECONDS} s"
 [ $status = 0 ] || exit 1
 "$PY" -m facetalk_train.evaluate --data "$CORPUS" --out "$RESULTS" \
-  --system "two_stage_whisper=$OUT/export/two_stage_whisper_quiet_lead_ow40" \
-  --system "no_codebook_whisper=$OUT/export/no_codebook_whisper_quiet" \
+  --system "two_stage_whisper=$OUT/export/two_stage_whisper_quiet_lead_cw10_ow40" \
+  --system "no_codebook_whisper=$OUT/export/no_codebook_whisper_quiet_lead" \
+  --system "voca_style_whisper=$OUT/export/voca_style_whisper_quiet_lead" \
+  --system "two_stage_vertex_whisper=$OUT/export/two_stage_vertex_whisper_quiet_lead" \
   --system "two_stage=$OUT/export/two_stage" --system "no_codebook=$OUT/export/no_codebook" \
   --system "voca_style=$OUT/export/voca_style" --system "two_stage_vertex=$OUT/export/two_stage_vertex"
 "$PY" -m facetalk_train.evaluate --data "$CORPUS" --out "$PRIOR_RESULTS" \
