@@ -1,5 +1,5 @@
 //! Element-wise activations and the softmax, with PyTorch's definitions. The GELUs are computed
-//! with [`fast_math`](super::fast_math)'s `erf` and `tanh` (within 5e-7 of the exact functions),
+//! with [`fast_math`]'s `erf` and `tanh` (within 5e-7 of the exact functions),
 //! the same bits on the scalar and the vectorised path.
 
 use super::fast_math::{self, has_avx2};
