@@ -65,31 +65,31 @@ def export_tensors(model: torch.nn.Module, keep_prior_encoder: bool = False) -> 
     return out
 
 
+def gather_ms(info: dict, frontend: dict, right: int) -> float | None:
+    """Look-ahead (ms) of the newest feature frame a gather ``right`` frames ahead reads: its mel
+    window, or its 20 ms Whisper frames with the Whisper frame's own look-ahead (which goes into
+    ``info["frontend_ms"]``)."""
+    if frontend.get("type") == "whisper":
+        own = info["frontend_ms"] = WhisperConfig(**frontend.get("whisper", {})).lookahead_ms()
+        return None if own is None else own + 1000.0 * right / WHISPER_RATE
+    return 10.0 * right + 25.0
+
+
 def lookahead_info(architecture: dict, frontend: dict | None = None) -> dict:
     enc = architecture.get("encoder") or {}
     frontend = frontend or {}
     system = architecture.get("system")
     if system == "voca_style":
-        right, rate = architecture["right_frames"], architecture.get("feature_rate", 100)
+        right = architecture["right_frames"]
         info = {"encoder_frames": 0, "gather_right_frames": right, "decoder_frames": 0}
-        if frontend.get("type") == "whisper":
-            own = info["frontend_ms"] = WhisperConfig(**frontend.get("whisper", {})).lookahead_ms()
-            info["total_ms"] = None if own is None else own + 1000.0 * right / rate
-        else:
-            info["total_ms"] = 1000.0 * right / rate + 25.0
+        info["total_ms"] = gather_ms(info, frontend, right)
         return info
     if enc.get("type", "log_mel") == "log_mel" and system != "vqvae":
         frames, right = enc.get("lookahead_frames", 1), enc.get("right_frames", 2)
         # frame i cross-attends audio frames up to i + align_right, each with the encoder's look-ahead
         decoder = architecture.get("align_right", 0)
         info = {"encoder_frames": frames, "gather_right_frames": right, "decoder_frames": decoder}
-        # the newest feature frame the gather reads: its mel window, or its 20 ms Whisper frames
-        # with the Whisper frame's own look-ahead
-        if frontend.get("type") == "whisper":
-            own = info["frontend_ms"] = WhisperConfig(**frontend.get("whisper", {})).lookahead_ms()
-            gather = None if own is None else own + 1000.0 * right / WHISPER_RATE
-        else:
-            gather = 10.0 * right + 25.0
+        gather = gather_ms(info, frontend, right)
         info["total_ms"] = None if frames is None or gather is None else (
             gather + 1000.0 * (frames + decoder) / architecture["fps"])
         return info
