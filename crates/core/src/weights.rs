@@ -252,27 +252,51 @@ impl Weights {
         name: &str,
         expected: &[usize],
     ) -> Result<Option<Cow<'_, [half::f16]>>, WeightsError> {
+        self.get_stored(name, expected, Dtype::F16, |b| {
+            half::f16::from_le_bytes([b[0], b[1]])
+        })
+    }
+
+    /// The tensor `name` as its stored `f32` values if it is stored as `F32` (`None` for any
+    /// other dtype), with exactly the shape `expected`: read in place, without the copy of
+    /// [`get`](Self::get), for code that repacks the values anyway.
+    pub fn get_f32(
+        &self,
+        name: &str,
+        expected: &[usize],
+    ) -> Result<Option<Cow<'_, [f32]>>, WeightsError> {
+        self.get_stored(name, expected, Dtype::F32, |b| {
+            f32::from_le_bytes([b[0], b[1], b[2], b[3]])
+        })
+    }
+
+    /// The tensor `name` as stored values of `T` if it is stored as `dtype`, else `None`. Read
+    /// in place where the stored bytes already are `T` values (a little-endian CPU and aligned
+    /// data, as safetensors writes them); else decoded value by value with `from_le`.
+    fn get_stored<T: bytemuck::Pod>(
+        &self,
+        name: &str,
+        expected: &[usize],
+        dtype: Dtype,
+        from_le: fn(&[u8]) -> T,
+    ) -> Result<Option<Cow<'_, [T]>>, WeightsError> {
         self.check_shape(name, expected)?;
         let info = self.metadata.info(name).ok_or_else(|| self.missing(name))?;
-        if info.dtype != Dtype::F16 {
+        if info.dtype != dtype {
             return Ok(None);
         }
         let (start, end) = info.data_offsets;
         // In bounds: see `get_any_shape`.
         let bytes = &self.mmap[self.data_start + start..self.data_start + end];
-        // Read in place where the stored bytes already are `f16` values (a little-endian CPU and
-        // 2-byte-aligned data, as safetensors writes it); else copied value by value.
-        Ok(Some(
-            match bytemuck::try_cast_slice::<u8, half::f16>(bytes) {
-                Ok(values) if cfg!(target_endian = "little") => Cow::Borrowed(values),
-                _ => Cow::Owned(
-                    bytes
-                        .chunks_exact(2)
-                        .map(|b| half::f16::from_le_bytes([b[0], b[1]]))
-                        .collect(),
-                ),
-            },
-        ))
+        Ok(Some(match bytemuck::try_cast_slice::<u8, T>(bytes) {
+            Ok(values) if cfg!(target_endian = "little") => Cow::Borrowed(values),
+            _ => Cow::Owned(
+                bytes
+                    .chunks_exact(std::mem::size_of::<T>())
+                    .map(from_le)
+                    .collect(),
+            ),
+        }))
     }
 
     /// The integer tensor `name` (I32, I64, U32 or U16, such as a mesh's triangle indices) as
@@ -390,6 +414,16 @@ impl<'a> WeightsPrefix<'a> {
         self.weights.get_f16(&self.full_name(name), expected)
     }
 
+    /// The tensor `name` under this prefix as its stored `f32` values, `None` if it is stored in
+    /// another dtype ([`Weights::get_f32`]).
+    pub fn get_f32(
+        &self,
+        name: &str,
+        expected: &[usize],
+    ) -> Result<Option<Cow<'a, [f32]>>, WeightsError> {
+        self.weights.get_f32(&self.full_name(name), expected)
+    }
+
     /// The tensor `name` under this prefix if it exists (with the shape `expected`), else `None`.
     pub fn get_optional(
         &self,
@@ -411,7 +445,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn f16_tensors_are_read_as_stored() {
+    fn f16_and_f32_tensors_are_read_as_stored() {
         let halves: Vec<half::f16> = [1.5f32, -2.0, 6.1e-5]
             .iter()
             .map(|&v| half::f16::from_f32(v))
@@ -437,6 +471,14 @@ mod tests {
             "aligned f16 data is read in place"
         );
         assert_eq!(weights.prefix("").get_f16("float", &[2]).unwrap(), None);
+        let floats = weights.prefix("").get_f32("float", &[2]).unwrap().unwrap();
+        assert_eq!(*floats, [1.0, 2.0]);
+        assert!(matches!(floats, Cow::Borrowed(_)), "aligned f32 data too");
+        assert_eq!(weights.get_f32("half", &[3]).unwrap(), None);
+        assert!(matches!(
+            weights.get_f32("float", &[3]),
+            Err(WeightsError::Shape { .. })
+        ));
         assert!(matches!(
             weights.get_f16("half", &[2]),
             Err(WeightsError::Shape { .. })
@@ -448,9 +490,9 @@ mod tests {
     }
 
     #[test]
-    fn unaligned_f16_tensors_are_copied() {
-        // One byte of U8 before the F16 data, which so starts at an odd offset.
-        let header = br#"{"pad":{"dtype":"U8","shape":[1],"data_offsets":[0,1]},"half":{"dtype":"F16","shape":[2],"data_offsets":[1,5]}}"#;
+    fn unaligned_tensors_are_copied() {
+        // One byte of U8 before the F16 and F32 data, which so start at odd offsets.
+        let header = br#"{"pad":{"dtype":"U8","shape":[1],"data_offsets":[0,1]},"half":{"dtype":"F16","shape":[2],"data_offsets":[1,5]},"float":{"dtype":"F32","shape":[1],"data_offsets":[5,9]}}"#;
         let mut header = header.to_vec();
         while !header.len().is_multiple_of(8) {
             header.push(b' ');
@@ -461,6 +503,7 @@ mod tests {
         for v in [0.5f32, -3.0] {
             bytes.extend_from_slice(&half::f16::from_f32(v).to_le_bytes());
         }
+        bytes.extend_from_slice(&0.25f32.to_le_bytes());
         let weights = Weights::from_bytes(bytes, "<test>").unwrap();
         let read = weights.get_f16("half", &[2]).unwrap().unwrap();
         assert_eq!(
@@ -468,5 +511,8 @@ mod tests {
             [0.5, -3.0]
         );
         assert!(matches!(read, Cow::Owned(_)));
+        let float = weights.get_f32("float", &[1]).unwrap().unwrap();
+        assert_eq!(*float, [0.25]);
+        assert!(matches!(float, Cow::Owned(_)));
     }
 }

@@ -44,8 +44,12 @@ const MODELS: [&str; 2] = ["faceformer", "codetalker"];
 
 /// One run of the port in this process, printed as a JSON line.
 fn child(args: &[String]) {
-    let model = PeerModel::load(arg(args, "--model").expect("--model")).expect("the model");
     let threads: usize = arg(args, "--threads").expect("--threads").parse().unwrap();
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global()
+        .expect("a rayon pool");
+    let model = PeerModel::load(arg(args, "--model").expect("--model")).expect("the model");
     let audio = load_audio_16k(Path::new(&arg(args, "--audio").expect("--audio")))
         .expect("the benchmark audio")
         .samples;
@@ -54,10 +58,6 @@ fn child(args: &[String]) {
         Some("fast") => CodeTalkerMode::fast(),
         other => panic!("--mode exact|fast, got {other:?}"),
     };
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build_global()
-        .expect("a rayon pool");
     let (start, start_cpu, start_macs) = (Instant::now(), process_cpu_seconds(), multiply_adds());
     let motion = model
         .predict(&audio, StyleSelection::Subject(0), mode)

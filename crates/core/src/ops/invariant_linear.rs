@@ -37,6 +37,9 @@ const PARALLEL_MIN_MACS: usize = 1 << 18;
 /// Products of more rows than this are split over threads by rows; fewer, by panels.
 const PARALLEL_ROWS: usize = 16;
 
+/// Weights from which packing is split over threads (by panels; the result is the same).
+const PARALLEL_PACK_MIN: usize = 1 << 20;
+
 /// How an [`InvariantLinear`] stores its packed weights.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WeightStorage {
@@ -138,19 +141,60 @@ fn padded_bias(
     Ok(padded_bias)
 }
 
+/// The padded column count and padded bias of a layer of `values` weights, checked against
+/// `[out_features, in_features]`.
+fn checked_parts(
+    out_features: usize,
+    in_features: usize,
+    values: usize,
+    bias: Option<&Tensor>,
+    context: &'static str,
+) -> Result<(usize, Vec<f32>), ShapeError> {
+    let shape = [out_features, in_features];
+    if out_features.checked_mul(in_features) != Some(values) {
+        return Err(ShapeError::new(
+            context,
+            format!("{values} weights are not {shape:?}"),
+        ));
+    }
+    let padded = out_features.div_ceil(LANES) * LANES;
+    Ok((
+        padded,
+        padded_bias(out_features, padded, bias, &shape, context)?,
+    ))
+}
+
 /// `w: [out_features, in_features]` (row-major) in panels of `padded` columns.
 fn pack<T: Weight>(w: &[T], out_features: usize, in_features: usize, padded: usize) -> Vec<T> {
     let mut packed = vec![T::default(); padded * in_features];
-    for (panel_start, panel) in panels(padded, in_features, &mut packed) {
+    let jobs: Vec<(usize, &mut [T])> = panels(padded, in_features, &mut packed).collect();
+    let pack_panel = |(start, panel): (usize, &mut [T])| {
         let width = panel.len() / in_features.max(1);
-        for (p, dst) in panel.chunks_exact_mut(width.max(1)).enumerate() {
-            for (c, d) in dst.iter_mut().enumerate() {
-                let o = panel_start + c;
-                if o < out_features {
-                    *d = w[o * in_features + p];
+        let columns = out_features.saturating_sub(start).min(width);
+        // Blocks of LANES columns × LANES inputs: the rows read and the panel lines written
+        // stay few enough for the cache whatever the strides (powers of two alias otherwise).
+        let mut block = [[T::default(); LANES]; LANES];
+        for c0 in (0..columns).step_by(LANES) {
+            let block_columns = (columns - c0).min(LANES);
+            for p0 in (0..in_features).step_by(LANES) {
+                let inputs = (in_features - p0).min(LANES);
+                for (c, row) in block.iter_mut().enumerate().take(block_columns) {
+                    let src = (start + c0 + c) * in_features + p0;
+                    row[..inputs].copy_from_slice(&w[src..src + inputs]);
+                }
+                for p in 0..inputs {
+                    let dst = &mut panel[(p0 + p) * width + c0..][..block_columns];
+                    for (c, d) in dst.iter_mut().enumerate() {
+                        *d = block[c][p];
+                    }
                 }
             }
         }
+    };
+    if padded * in_features >= PARALLEL_PACK_MIN {
+        jobs.into_par_iter().for_each(pack_panel);
+    } else {
+        jobs.into_iter().for_each(pack_panel);
     }
     packed
 }
@@ -159,18 +203,29 @@ impl InvariantLinear {
     /// Packs `weight: [out, in]` and `bias: [out]`, the weights as `f32`.
     pub fn new(weight: &Tensor, bias: Option<&Tensor>) -> Result<Self, ShapeError> {
         let (out_features, in_features) = weight.dims2("InvariantLinear::new")?;
-        let padded = out_features.div_ceil(LANES) * LANES;
-        let bias = padded_bias(
+        Self::from_f32(out_features, in_features, weight.data(), bias)
+    }
+
+    /// Packs `weight` (`out_features · in_features` values, PyTorch's `[out, in]` layout, row
+    /// after row) and `bias: [out]`, the weights as `f32`: [`new`](Self::new) from a slice, such
+    /// as weights read in place from a file.
+    pub fn from_f32(
+        out_features: usize,
+        in_features: usize,
+        weight: &[f32],
+        bias: Option<&Tensor>,
+    ) -> Result<Self, ShapeError> {
+        let (padded, bias) = checked_parts(
             out_features,
-            padded,
+            in_features,
+            weight.len(),
             bias,
-            weight.shape(),
-            "InvariantLinear::new",
+            "InvariantLinear::from_f32",
         )?;
         Ok(Self {
             in_features,
             out_features,
-            packed: Packed::F32(pack(weight.data(), out_features, in_features, padded)),
+            packed: Packed::F32(pack(weight, out_features, in_features, padded)),
             bias,
         })
     }
@@ -185,19 +240,11 @@ impl InvariantLinear {
         weight: &[f16],
         bias: Option<&Tensor>,
     ) -> Result<Self, ShapeError> {
-        let shape = [out_features, in_features];
-        if out_features.checked_mul(in_features) != Some(weight.len()) {
-            return Err(ShapeError::new(
-                "InvariantLinear::from_f16",
-                format!("{} weights are not {shape:?}", weight.len()),
-            ));
-        }
-        let padded = out_features.div_ceil(LANES) * LANES;
-        let bias = padded_bias(
+        let (padded, bias) = checked_parts(
             out_features,
-            padded,
+            in_features,
+            weight.len(),
             bias,
-            &shape,
             "InvariantLinear::from_f16",
         )?;
         Ok(Self {
@@ -840,6 +887,8 @@ mod tests {
             (5, 33, 17),
             (9, 64, 130),
             (13, 640, 128),
+            // More weights than PARALLEL_PACK_MIN (packed over threads), ragged blocks.
+            (2, 1031, 1021),
         ] {
             for bias in [false, true] {
                 let x = ramp(m * k, 0.1);

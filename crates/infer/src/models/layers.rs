@@ -16,20 +16,16 @@ pub struct Linear {
 }
 
 impl Linear {
-    /// Loads `weight` (and `bias` if `bias` is true) under `w`.
+    /// Loads `weight` (and `bias` if `bias` is true) under `w` ([`load_linear`]).
     pub fn load(
         w: &WeightsPrefix<'_>,
         in_features: usize,
         out_features: usize,
         bias: bool,
     ) -> Result<Self, ModelError> {
-        let weight = w.get("weight", &[out_features, in_features])?;
-        let bias = if bias {
-            Some(w.get("bias", &[out_features])?)
-        } else {
-            None
-        };
-        Ok(Self::from_parts(weight, bias)?)
+        Ok(Self {
+            layer: load_linear(w, in_features, out_features, bias)?,
+        })
     }
 
     /// A layer from tensors already in memory (`weight [out, in]`, `bias [out]`).
@@ -60,6 +56,38 @@ impl Linear {
     pub fn out_features(&self) -> usize {
         self.layer.out_features()
     }
+}
+
+/// `nn.Linear(in_features, out_features, bias)` under `w` (`weight [out, in]`, `bias [out]`),
+/// packed for batch-invariant products straight from the stored values (no `f32` copy first): in
+/// `f16` panels if the file stores the weight as `F16` (the same products as `f32` panels of those
+/// values, half the bytes read), else in `f32`.
+pub fn load_linear(
+    w: &WeightsPrefix<'_>,
+    in_features: usize,
+    out_features: usize,
+    bias: bool,
+) -> Result<ops::InvariantLinear, ModelError> {
+    let shape = [out_features, in_features];
+    let half = w.get_f16("weight", &shape)?; // checks the weight's shape before the bias's
+    let bias = if bias {
+        Some(w.get("bias", &[out_features])?)
+    } else {
+        None
+    };
+    let bias = bias.as_ref();
+    if let Some(half) = half {
+        return Ok(ops::InvariantLinear::from_f16(
+            out_features,
+            in_features,
+            &half,
+            bias,
+        )?);
+    }
+    Ok(match w.get_f32("weight", &shape)? {
+        Some(values) => ops::InvariantLinear::from_f32(out_features, in_features, &values, bias)?,
+        None => ops::InvariantLinear::new(&w.get("weight", &shape)?, bias)?,
+    })
 }
 
 /// PyTorch's `nn.LayerNorm(size, eps)` with affine parameters `weight [size]`, `bias [size]`.

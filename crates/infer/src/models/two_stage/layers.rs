@@ -80,26 +80,7 @@ pub fn key_range(i: usize, n: usize, past: Option<usize>, future: Option<usize>)
     start..end.max(start)
 }
 
-/// `nn.Linear(in_features, out_features, bias)` under `w` (`weight [out, in]`, `bias [out]`),
-/// packed for batch-invariant products: in `f16` panels if the file stores the weight as `F16`
-/// (the same products as `f32` panels of those values, half the bytes read), else in `f32`.
-pub fn load_linear(
-    w: &WeightsPrefix<'_>,
-    in_features: usize,
-    out_features: usize,
-    bias: bool,
-) -> Result<InvariantLinear, ModelError> {
-    let shape = [out_features, in_features];
-    let bias = if bias {
-        Some(w.get("bias", &[out_features])?)
-    } else {
-        None
-    };
-    Ok(match w.get_f16("weight", &shape)? {
-        Some(half) => InvariantLinear::from_f16(out_features, in_features, &half, bias.as_ref())?,
-        None => InvariantLinear::new(&w.get("weight", &shape)?, bias.as_ref())?,
-    })
-}
+pub use crate::models::layers::load_linear;
 
 /// `LayerNorm` of every row of `x` (rows of `norm`'s width).
 pub fn norm_rows(norm: &LayerNorm, x: &[f32], width: usize) -> Result<Vec<f32>, ShapeError> {
