@@ -141,29 +141,6 @@ fn padded_bias(
     Ok(padded_bias)
 }
 
-/// The padded column count and padded bias of a layer of `values` weights, checked against
-/// `[out_features, in_features]`.
-fn checked_parts(
-    out_features: usize,
-    in_features: usize,
-    values: usize,
-    bias: Option<&Tensor>,
-    context: &'static str,
-) -> Result<(usize, Vec<f32>), ShapeError> {
-    let shape = [out_features, in_features];
-    if out_features.checked_mul(in_features) != Some(values) {
-        return Err(ShapeError::new(
-            context,
-            format!("{values} weights are not {shape:?}"),
-        ));
-    }
-    let padded = out_features.div_ceil(LANES) * LANES;
-    Ok((
-        padded,
-        padded_bias(out_features, padded, bias, &shape, context)?,
-    ))
-}
-
 /// `w: [out_features, in_features]` (row-major) in panels of `padded` columns.
 fn pack<T: Weight>(w: &[T], out_features: usize, in_features: usize, padded: usize) -> Vec<T> {
     let mut packed = vec![T::default(); padded * in_features];
@@ -215,19 +192,15 @@ impl InvariantLinear {
         weight: &[f32],
         bias: Option<&Tensor>,
     ) -> Result<Self, ShapeError> {
-        let (padded, bias) = checked_parts(
+        let context = "InvariantLinear::from_f32";
+        Self::packed(
             out_features,
             in_features,
-            weight.len(),
+            weight,
             bias,
-            "InvariantLinear::from_f32",
-        )?;
-        Ok(Self {
-            in_features,
-            out_features,
-            packed: Packed::F32(pack(weight, out_features, in_features, padded)),
-            bias,
-        })
+            context,
+            Packed::F32,
+        )
     }
 
     /// Packs the half-precision `weight` (`out_features · in_features` values, PyTorch's
@@ -240,17 +213,39 @@ impl InvariantLinear {
         weight: &[f16],
         bias: Option<&Tensor>,
     ) -> Result<Self, ShapeError> {
-        let (padded, bias) = checked_parts(
+        let context = "InvariantLinear::from_f16";
+        Self::packed(
             out_features,
             in_features,
-            weight.len(),
+            weight,
             bias,
-            "InvariantLinear::from_f16",
-        )?;
+            context,
+            Packed::F16,
+        )
+    }
+
+    /// `weight` checked against `[out_features, in_features]`, packed and stored by `storage`.
+    fn packed<T: Weight>(
+        out_features: usize,
+        in_features: usize,
+        weight: &[T],
+        bias: Option<&Tensor>,
+        context: &'static str,
+        storage: fn(Vec<T>) -> Packed,
+    ) -> Result<Self, ShapeError> {
+        let shape = [out_features, in_features];
+        if out_features.checked_mul(in_features) != Some(weight.len()) {
+            return Err(ShapeError::new(
+                context,
+                format!("{} weights are not {shape:?}", weight.len()),
+            ));
+        }
+        let padded = out_features.div_ceil(LANES) * LANES;
+        let bias = padded_bias(out_features, padded, bias, &shape, context)?;
         Ok(Self {
             in_features,
             out_features,
-            packed: Packed::F16(pack(weight, out_features, in_features, padded)),
+            packed: storage(pack(weight, out_features, in_features, padded)),
             bias,
         })
     }
