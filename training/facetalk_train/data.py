@@ -313,7 +313,7 @@ class Corpus:
         return self.root / self.cfg.vertices_dir / f"{uid}.npy"
 
     def _motion_columns(self):
-        if self.cfg.motion_space != "arkit52" or not self.cfg.blendshape_names_file:
+        if not self.cfg.blendshape_names_file:
             return None
         names = _read_names(self.root / self.cfg.blendshape_names_file)
         order = [None] * len(ARKIT_NAMES)
@@ -374,6 +374,17 @@ class Corpus:
         else:
             m = m - self.template(self.by_id[uid].speaker).reshape(1, -1)
         return np.ascontiguousarray(m * self.cfg.motion_scale, dtype=np.float32)
+
+    def first_weights(self, uid) -> np.ndarray:
+        """``uid``'s first frame of ARKit weights ``[1, 52]`` in canonical order, as stored, in
+        any motion space: in vertex space lead-ins decide from it whether the utterance starts at
+        rest (the facetalk layout keeps the weights beside the vertices)."""
+        path = self.root / self.cfg.motion_dir / f"{uid}.npy"
+        if not path.exists():
+            raise ValueError(f"{path}: data.quiet_lead_in needs the utterance's ARKit weights")
+        m = np.load(path, mmap_mode="r")
+        m = np.array(m.reshape(m.shape[0], -1)[:1], dtype=np.float32)
+        return m[:, self._column_order] if self._column_order is not None else m
 
     def motion_frames(self, uid) -> int:
         """Frames of ``uid``'s motion at ``fps``, read from the file's header."""
@@ -451,11 +462,13 @@ class MotionDataset(torch.utils.data.Dataset):
                 item["motion"] = torch.from_numpy(self.corpus.load_motion(u.id))
             lead = None
             if self.train and self.cfg.quiet_lead_in:
-                if self.mapped_motion:
-                    raise ValueError("data.quiet_lead_in needs motion_space arkit52")
-                lead = lead_in(u.id, self.cfg.quiet_lead_in, item["motion"].numpy(), ARKIT_NAMES,
-                               self.cfg.fps, self.cfg.sample_rate)
-            if lead is not None:
+                weights = self.corpus.first_weights(u.id) if self.mapped_motion else item["motion"].numpy()
+                lead = lead_in(u.id, self.cfg.quiet_lead_in, weights, ARKIT_NAMES, self.cfg.fps,
+                               self.cfg.sample_rate)
+            if lead is not None and self.mapped_motion:  # the first frame is repeated as it is read
+                item["frames"] += lead[1]
+                item["lead_frames"] = lead[1]
+            elif lead is not None:
                 item["motion"] = torch.cat([item["motion"][:1].expand(lead[1], -1), item["motion"]])
             if self.cfg.needs_mel or self.cfg.needs_audio:
                 audio = self.corpus.load_audio(u.id)
@@ -509,8 +522,14 @@ class MotionDataset(torch.utils.data.Dataset):
             length = min(crop, t)
             item = self.crop(item, start, length)
         if self.mapped_motion:
-            frames = slice(start, start + length)
-            item["motion"] = torch.from_numpy(self.corpus.load_motion(item["id"], frames=frames))
+            lead = item.pop("lead_frames", 0)  # frames of the lead-in: copies of stored frame 0
+            repeats = min(max(lead - start, 0), length)  # the crop's frames within the lead-in
+            first = max(start - lead, 0)
+            frames = slice(first, first + max(length - repeats, 1 if repeats else 0))
+            motion = self.corpus.load_motion(item["id"], frames=frames)
+            if repeats:
+                motion = np.concatenate([np.repeat(motion[:1], repeats, 0), motion[: length - repeats]])
+            item["motion"] = torch.from_numpy(np.ascontiguousarray(motion))
         if self.cfg.closure_weight or self.cfg.open_weight:
             item["frame_weight"] = frame_weights(item["motion"], self.cfg)
         return item

@@ -186,3 +186,27 @@ def test_training_items_start_with_the_lead_in_and_evaluation_items_never(corpus
     assert torch.equal(b["motion"][18:], a["motion"]) and torch.equal(b["motion"][:18], a["motion"][:1].expand(18, -1))
     assert b["mel"].shape[0] == a["mel"].shape[0] + 60  # 0.6 s more at 100 frames a second
     assert torch.equal(MotionDataset(c, "val").load(0)["motion"], MotionDataset(plain.corpus, "val").load(0)["motion"])
+
+
+def test_vertex_items_get_the_lead_in_too(corpus_dir, monkeypatch):
+    """In vertex space the lead-in repeats the first stored frame, read with the crop: the whole
+    item and every crop are windows of the same led-in motion."""
+    from facetalk_train import data
+
+    lead = (np.zeros(18 * 16000 // 30, np.float32), 18)
+    monkeypatch.setattr(data, "lead_in", lambda *a: lead)
+    cfg = dict(root=str(corpus_dir), motion_space="vertices", crop_frames=None)
+    plain = MotionDataset(Corpus(DataConfig(**cfg)), "train", train=True)[0]["motion"]
+    whole = MotionDataset(Corpus(DataConfig(**cfg, quiet_lead_in=1.0)), "train", train=True)[0]["motion"]
+    assert whole.shape[0] == plain.shape[0] + 18
+    assert torch.equal(whole[18:], plain) and torch.equal(whole[:18], plain[:1].expand(18, -1))
+    cropped = MotionDataset(Corpus(DataConfig(**{**cfg, "crop_frames": 30}, quiet_lead_in=1.0)), "train", train=True)
+    starts = set()
+    for epoch in range(12):
+        cropped.set_epoch(epoch)
+        m = cropped[0]["motion"]
+        assert m.shape[0] == 30
+        found = [s for s in range(0, whole.shape[0] - 29, 3) if torch.equal(whole[s : s + 30], m)]
+        assert found, f"epoch {epoch}: the crop is no window of the led-in motion"
+        starts.add(found[0])
+    assert min(starts) < 18, "some crop starts inside the lead-in"
