@@ -66,6 +66,9 @@ vertex_chain() {
   stage stage1 stage1_vertex stage1_vertex "$@"
   STAGE1=stage1_vertex stage stage2 stage2_vertex two_stage_vertex "$@"
   export_model two_stage_vertex
+  # the vertex-space ablation on the default's front end and data, chosen the same way
+  STAGE1=stage1_vertex stage stage2 stage2_vertex_whisper_quiet_lead two_stage_vertex_whisper_quiet_lead "$@" \
+    && select_on_real_speech two_stage_vertex_whisper_quiet_lead
 }
 SECONDS=0
 default_chain "$@" & a=$!
@@ -79,6 +82,7 @@ echo "training: ${SECONDS} s"
   --system "two_stage_whisper=$OUT/export/two_stage_whisper_quiet_lead_cw10_ow40" \
   --system "no_codebook_whisper=$OUT/export/no_codebook_whisper_quiet_lead" \
   --system "voca_style_whisper=$OUT/export/voca_style_whisper_quiet_lead" \
+  --system "two_stage_vertex_whisper=$OUT/export/two_stage_vertex_whisper_quiet_lead" \
   --system "two_stage=$OUT/export/two_stage" --system "no_codebook=$OUT/export/no_codebook" \
   --system "voca_style=$OUT/export/voca_style" --system "two_stage_vertex=$OUT/export/two_stage_vertex"
 "$PY" -m facetalk_train.evaluate --data "$CORPUS" --out "$PRIOR_RESULTS" \
