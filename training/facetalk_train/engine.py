@@ -131,7 +131,7 @@ class Context:
         """Tears the process group down. Garbage is collected first: a DDP wrapper left in a
         reference cycle (the likely culprit) otherwise keeps the gloo group alive past
         ``destroy_process_group``, and its threads abort the process at interpreter exit
-        ("terminate called without an active exception": 3 of 68 two-process runs on a loaded
+        ("terminate called without an active exception": 3 of 28 two-process runs on a loaded
         2-core machine failed so, none of 120 with the collection)."""
         if self.distributed and dist.is_initialized():
             gc.collect()
