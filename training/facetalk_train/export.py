@@ -26,7 +26,10 @@ format writes its metadata map in hash order, so a second entry would make the b
                       encoder's look-ahead, and the decoder's alignment window ``align_right``);
                       a whisper front end adds ``frontend_ms``, its frames' own look-ahead
     architecture      the model config (Stage2Config / VocaStyleConfig / VQVAEConfig fields),
-                      with the speech encoder under "encoder" and the stage-1 prior under "prior"
+                      with the speech encoder under "encoder" and the stage-1 prior under "prior";
+                      "detectors" (or null): the floors of the frame detectors (``detectors.py``;
+                      tensors ``detectors.weight [2, d_model]``, ``detectors.bias [2]``), an
+                      arkit52 seal-fraction model only
     tensors           {file, sha256, count}
     training          {data_hash, seed, steps}
 
@@ -105,6 +108,8 @@ def build_config(model, cfg: dict, styles: list, data_hash: str | None, steps: i
         arch.setdefault("fps", data.get("fps", 30))
     space = data.get("motion_space", "arkit52")
     motion_dim = arch["motion_dim"]
+    if arch.get("detectors") and (space != "arkit52" or data.get("mouth_close") != "seal_fraction"):
+        raise ValueError("frame detectors need an arkit52 model with mouth_close seal_fraction")
     enc = arch.get("encoder") or {}
     if enc.get("type") == "wav2vec2":
         frontend = {"type": "wav2vec2", "sample_rate": 16000, "do_normalize": enc.get("do_normalize", True),
@@ -164,9 +169,8 @@ def export(model, cfg: dict, out_dir, styles: list, data_hash: str | None = None
     return out_dir
 
 
-def export_checkpoint(checkpoint, out_dir, keep_prior_encoder: bool = False) -> Path:
-    state = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    cfg = state["config"]
+def model_from_checkpoint(state: dict) -> torch.nn.Module:
+    """The model of a loaded checkpoint (``engine.load_checkpoint``), in eval mode."""
     mc = state["model_config"]
     if "system" not in mc:  # a stage-1 checkpoint
         model = VQVAE(VQVAEConfig(**mc))
@@ -174,7 +178,13 @@ def export_checkpoint(checkpoint, out_dir, keep_prior_encoder: bool = False) -> 
         prior = VQVAE(VQVAEConfig(**mc["prior"])) if mc["system"] == "two_stage" else None
         model = build_model(mc, prior)
     model.load_state_dict(state["model"])
-    model.eval()
+    return model.eval()
+
+
+def export_checkpoint(checkpoint, out_dir, keep_prior_encoder: bool = False) -> Path:
+    state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    cfg = state["config"]
+    model = model_from_checkpoint(state)
     return export(model, cfg, out_dir, state.get("styles", []), state.get("data_hash"), state.get("step"),
                   keep_prior_encoder, state.get("interpolation"))
 

@@ -6,7 +6,8 @@ import numpy as np
 import torch
 
 from . import features as fe
-from .arkit import decode_seal
+from .arkit import ARKIT_NAMES, decode_seal
+from .detectors import apply as apply_detectors
 
 
 def model_inputs(samples, config: dict, style: int = 0) -> dict:
@@ -23,11 +24,15 @@ def model_inputs(samples, config: dict, style: int = 0) -> dict:
 
 @torch.no_grad()
 def animate(model, config: dict, samples, style: int = 0, record: bool = False):
-    """Motion ``[T, D]`` in data units (ARKit weights — a seal fraction decoded to the mouthClose
-    weight — or vertex offsets from the template)."""
+    """Motion ``[T, D]`` in data units (ARKit weights — floored by the frame detectors where the
+    model has them, the seal fraction decoded to the mouthClose weight — or vertex offsets from
+    the template)."""
     batch = model_inputs(samples, config, style)
     out = model.generate(batch, batch["num_frames"], record=record)
     motion = out["motion"][0].numpy() / config.get("motion_scale", 1.0)
+    if "detectors" in out:  # the frame detectors' floors (a seal-fraction arkit52 model)
+        names = config.get("blendshape_names") or list(ARKIT_NAMES)
+        motion = apply_detectors(motion, out["detectors"][0].numpy(), config["architecture"]["detectors"], names)
     if config.get("mouth_close") == "seal_fraction":
         motion = decode_seal(motion)
     return (motion, out, batch) if record else motion

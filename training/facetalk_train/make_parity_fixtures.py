@@ -10,7 +10,10 @@ Each case is a tiny random configuration exported exactly as a trained model wou
   ``motion_map(m_{t−1}) + style``, before PPE), ``decoder_input_ppe [T, d]`` (after PPE),
   ``decoder_output [T, d]`` (after the final norm), and for ``two_stage`` ``code_features
   [T, fq·zdim]`` (``feat_map``), ``code_indices [T, fq]`` (as floats), ``code_margins [T, fq]``
-  (distance to the second-nearest code minus the nearest), and ``motion [T, D]`` (the output);
+  (distance to the second-nearest code minus the nearest), ``motion [T, D]`` (the decoder's output in
+  model units), ``detectors [T, 2]`` (the frame detectors' probabilities, where the model has them)
+  and ``output [T, D]`` (data units: floored by the detectors, the seal fraction decoded, as
+  ``inference.animate`` returns it);
   wav2vec2 cases add ``cnn_features [S, C]`` and ``normalized_audio [N]``;
 - ``io.json``: style index, frame counts, code indices as integers, the tolerances to test with.
 
@@ -20,7 +23,8 @@ bounded left context, alignment window ±1, decoder self-attention window), ``ti
 (wav2vec 2.0 encoder in the HF layout), ``tiny_whisper_two_stage`` (a random Whisper front end,
 ``whisper.py``, with causal normalisation, a band of 6 past and 1 future frames and 40 positions,
 which cycle within the clip, read at 50 Hz by the log-mel speech encoder; ``logmel`` is the
-encoder's normalised log-mel, ``features`` its hidden states), and ``default_model`` (the shipped ``assets/model`` on
+encoder's normalised log-mel, ``features`` its hidden states; a seal-fraction model with frame
+detectors whose floors both act), and ``default_model`` (the shipped ``assets/model`` on
 ``assets/samples/hello.wav``; io files only). Deterministic: ``python -m facetalk_train.make_parity_fixtures``.
 """
 
@@ -36,6 +40,8 @@ from safetensors.torch import save_file
 
 from . import features as fe
 from . import whisper
+from .arkit import decode_seal
+from .detectors import apply as apply_detectors
 from .export import dumps, export
 from .models import VQVAE, VQVAEConfig, build_model
 
@@ -75,7 +81,8 @@ CASES = {
                       whisper=dict(n_mels=16, n_ctx=40, d_model=16, n_heads=2, n_layers=2, left_context=6,
                                    lookahead_frames=1)),
         prior=dict(PRIOR, hidden=16, decoder_layers=1, d_ff=24),
-        style=1, seconds=1.0,
+        detectors={"seal": {"from": 0.3, "to": 0.6}, "open": {"from": 0.4, "to": 0.7, "jaw_open": 0.3}},
+        mouth_close="seal_fraction", style=1, seconds=1.0,
     ),
 }
 
@@ -154,7 +161,8 @@ def model_batch(model, fcfg: fe.FrontEndConfig, audio: torch.Tensor, style: int)
 
 
 @torch.no_grad()
-def record(model, fcfg: fe.FrontEndConfig, audio: torch.Tensor, style: int, tables: bool = False):
+def record(model, fcfg: fe.FrontEndConfig, audio: torch.Tensor, style: int, tables: bool = False,
+           mouth_close: str = "weight"):
     """Every intermediate of one run of ``model`` on ``audio`` (the tensors of ``io.safetensors``)
     and the case's metadata (``io.json``)."""
     kind = model.speech_encoder.input_kind
@@ -180,6 +188,11 @@ def record(model, fcfg: fe.FrontEndConfig, audio: torch.Tensor, style: int, tabl
         io["normalized_audio"] = ((x - x.mean()) / torch.sqrt(x.var(unbiased=False) + 1e-7))[0]
         io["cnn_features"] = model.speech_encoder.feature_extractor(io["normalized_audio"][None])[0].t().contiguous()
     out = model.generate(batch, t, record=True)
+    motion = out["motion"][0].numpy()
+    if "detectors" in out:
+        io["detectors"] = out["detectors"][0]
+        motion = apply_detectors(motion, out["detectors"][0].numpy(), model.cfg.detectors)
+    io["output"] = torch.from_numpy((decode_seal(motion) if mouth_close == "seal_fraction" else motion).copy())
     io["encoder_output"] = model.speech_encoder(batch[kind], t)[0]
     io["audio_features"] = out["audio_features"][0]
     io["decoder_input"] = out["decoder_input"][0]
@@ -206,12 +219,16 @@ def build_case(name: str, spec: dict, seed: int):
     frontend_cfg = spec.pop("frontend")
     style = spec.pop("style")
     seconds = spec.pop("seconds")
+    mouth_close = spec.pop("mouth_close", "weight")
     prior_cfg = spec.pop("prior", PRIOR)
     torch.manual_seed(seed)
     g = torch.Generator().manual_seed(seed)
     prior = VQVAE(VQVAEConfig(**prior_cfg)) if spec["system"] == "two_stage" else None
     model = build_model(dict(spec, motion_dim=52, fps=30), prior)
     randomise(model, g)
+    if model.cfg.detectors is not None:  # probabilities spread over the ramps
+        with torch.no_grad():
+            model.detectors.weight.mul_(4.0)
     model.eval()
     fcfg = fe.FrontEndConfig(**(frontend_cfg or {}))
     if fcfg.type == "whisper":
@@ -228,8 +245,9 @@ def build_case(name: str, spec: dict, seed: int):
             scale = feats.std(0, keepdim=True)
             mean = feats.mean(0, keepdim=True)
             prior.quantizer.codebook.copy_(mean + scale * torch.randn(prior.quantizer.codebook.shape, generator=g))
-    io, meta = record(model, fcfg, audio, style, tables=name == "tiny_two_stage")
+    io, meta = record(model, fcfg, audio, style, tables=name == "tiny_two_stage", mouth_close=mouth_close)
     meta["case"] = name
+    meta["mouth_close"] = mouth_close
     return model, fcfg, io, meta
 
 
@@ -242,7 +260,8 @@ def write_case(name: str, spec: dict, out_root: Path, seed: int) -> Path:
         raise RuntimeError(f"{name}: no seed gave well-separated codes")
     meta["seed"] = seed + attempt
     directory = out_root / name
-    cfg = {"seed": meta["seed"], "data": {"motion_space": "arkit52", "fps": 30, "frontend": fcfg.to_dict()}}
+    cfg = {"seed": meta["seed"], "data": {"motion_space": "arkit52", "fps": 30, "frontend": fcfg.to_dict(),
+                                          "mouth_close": meta["mouth_close"]}}
     styles = [f"style{i}" for i in range(model.cfg.n_styles)]
     export(model, cfg, directory, styles, data_hash=None, steps=0)
     tensors = {k: v.detach().float().contiguous() for k, v in io.items()}
@@ -252,7 +271,8 @@ def write_case(name: str, spec: dict, out_root: Path, seed: int) -> Path:
 
 
 # What the default model's case keeps (the fixtures stay under 2 MB in all).
-DEFAULT_CASE_TENSORS = ("audio", "features", "encoder_output", "audio_features", "code_features", "motion")
+DEFAULT_CASE_TENSORS = ("audio", "features", "encoder_output", "audio_features", "code_features", "motion",
+                        "output")
 
 
 def write_default_case(model_dir: Path, wav: Path, out_root: Path) -> Path:
@@ -265,7 +285,8 @@ def write_default_case(model_dir: Path, wav: Path, out_root: Path) -> Path:
     model, config = load_exported(model_dir)
     style = config["styles"].index("neutral") if "neutral" in config["styles"] else 0
     audio = torch.from_numpy(load_audio(wav))
-    io, meta = record(model, fe.FrontEndConfig(**config["frontend"]), audio, style)
+    io, meta = record(model, fe.FrontEndConfig(**config["frontend"]), audio, style,
+                      mouth_close=config.get("mouth_close") or "weight")
     meta["case"] = "default_model"
     meta["audio_file"] = wav.name
     meta["model_sha256"] = config["tensors"]["sha256"]

@@ -1,8 +1,10 @@
 """Checkpoint selection on real speech: every kept checkpoint of a stage-2 run (``step_<N>.pt``,
-``best.pt``, ``checkpoint.pt``; train with ``--set train.keep_checkpoints=true``) is exported and
+``best.pt``, ``checkpoint.pt``; train with ``--set train.keep_checkpoints=true``; also ``alpha_*.pt``
+of ``interpolate`` and ``detect_*.pt`` of ``fit_detectors``) is exported and
 scored by ``validate_real`` on the recordings of the ``selection`` split only; the one whose worst
 class (bilabial closure, open-vowel opening, pause rest, rest in quiet: ``validate_real.quiet_rest``)
-is highest wins, ties going to the later step. It is exported to ``--out`` and scored on the
+is highest wins, ties going to the later step (between equal steps, to the first listed:
+``detect_00``, without floors, before the other ``detect_*``). It is exported to ``--out`` and scored on the
 held-out ``test`` split, which played no part in the choice.
 
     python -m facetalk_train.select_real --run training/out/two_stage_whisper --out EXPORT_DIR \\
@@ -43,7 +45,8 @@ def worst_class(overall: dict) -> float:
 def checkpoints(run: Path, prefix: str = "") -> list[tuple[str, Path]]:
     """``(prefix + label, path)`` of the run's kept checkpoints, by step (or interpolation weight)."""
     found = []
-    for pattern in ("step_*.pt", "alpha_*.pt"):  # alpha_*: facetalk_train.interpolate
+    # alpha_*: facetalk_train.interpolate; detect_*: facetalk_train.fit_detectors
+    for pattern in ("step_*.pt", "alpha_*.pt", "detect_*.pt"):
         for path in sorted(run.glob(pattern), key=lambda p: int(re.findall(r"\d+", p.stem)[0])):
             found.append((prefix + path.stem, path))
     for name in ("best", "checkpoint"):

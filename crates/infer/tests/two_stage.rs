@@ -127,6 +127,15 @@ fn check_trace(name: &str, case: &Case, trace: &Trace) {
         &rows_tensor(&trace.motion),
         tol(case, "motion"),
     );
+    if case.io.names().iter().any(|n| n == "detectors") {
+        let rows: Vec<Vec<f32>> = trace.detections.iter().map(|p| p.to_vec()).collect();
+        check(name, case, "detectors", &rows_tensor(&rows), act);
+    } else {
+        assert!(
+            trace.detections.is_empty(),
+            "{name}: detections without detectors"
+        );
+    }
 }
 
 #[test]
@@ -176,7 +185,9 @@ fn animate_returns_named_motion_in_data_units() {
         assert_eq!(motion.fps, 30.0);
         assert_eq!(motion.names.len(), 52);
         assert_eq!(motion.names[0], "eyeBlinkLeft");
-        let expected = tensor(&case, "motion");
+        // Data units: floored by the detectors and the seal fraction decoded where the model
+        // has them (`tiny_whisper_two_stage`), else the decoder's motion itself.
+        let expected = tensor(&case, "output");
         let ours = rows_tensor(&motion.frames);
         assert!(ours.max_abs_diff(&expected).unwrap() <= 1e-4, "{name}");
         let n_styles = case.model.config().styles.len();
@@ -276,4 +287,29 @@ fn unnormalised_front_end_is_the_log_mel() {
     let audio = tensor(&case, "audio").into_vec();
     let out = LogMel::new(&plain).features(&audio);
     check("tiny_two_stage", &case, "logmel", &out, 0.0);
+}
+
+/// The frame detectors: refused on a model whose mouthClose is not a seal fraction, with a ramp
+/// that is not one, or where the weights lack them (the tensor named).
+#[test]
+fn detector_errors_name_the_problem() {
+    let edited = |edit: &dyn Fn(&mut Value)| {
+        common::load_edited("tiny_whisper_two_stage", edit)
+            .0
+            .map_err(|e| e.to_string())
+    };
+    assert!(edited(&|_| {}).is_ok());
+    let err = edited(&|c| c["mouth_close"] = "weight".into()).unwrap_err();
+    assert!(err.contains("frame detectors need"), "{err}");
+    let err = edited(&|c| c["architecture"]["detectors"]["seal"]["from"] = 0.8.into()).unwrap_err();
+    assert!(err.contains("detectors.seal"), "{err}");
+    let err =
+        edited(&|c| c["architecture"]["detectors"]["open"]["jaw_open"] = 2.into()).unwrap_err();
+    assert!(err.contains("detectors.open"), "{err}");
+    let err = load_edited(|c| {
+        c["mouth_close"] = "seal_fraction".into();
+        c["architecture"]["detectors"] = serde_json::json!({"seal": {"from": 0.2, "to": 0.4}});
+    })
+    .unwrap_err();
+    assert!(err.contains("detectors.weight"), "{err}");
 }

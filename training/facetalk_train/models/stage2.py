@@ -78,6 +78,9 @@ class Stage2Config:
     feedback: str = "teacher"  # teacher | two_pass
     encoder: dict = field(default_factory=lambda: {"type": "log_mel"})
     prior: dict | None = None  # VQVAEConfig fields (two_stage)
+    # Frame detectors on the audio features (``detectors.DetectorsConfig`` fields; None: none):
+    # ``{"seal": {"from", "to"}, "open": {"from", "to", "jaw_open"}}``.
+    detectors: dict | None = None
 
     def to_dict(self):
         return asdict(self)
@@ -141,6 +144,13 @@ class SpeechToMotion(nn.Module):
             self.motion_head = zero_init_(nn.Linear(d, cfg.motion_dim))
         else:
             raise ValueError(f"unknown system {cfg.system!r}")
+        if cfg.detectors is not None:
+            # Row 0: P(lips sealed), row 1: P(open vowel), from one frame of audio features.
+            self.detectors = nn.Linear(d, 2)
+
+    def detect(self, audio_feat):
+        """``[B, T, 2]`` probabilities of the frame detectors on ``audio_feat`` (``encode_audio``)."""
+        return torch.sigmoid(self.detectors(audio_feat))
 
     def train(self, mode: bool = True):
         super().train(mode)
@@ -239,7 +249,8 @@ class SpeechToMotion(nn.Module):
     @torch.no_grad()
     def generate(self, batch, num_frames: int | None = None, record: bool = False):
         """Autoregressive inference with caches. ``batch`` holds the encoder input and ``style``;
-        returns ``{"motion": [B, T, D]}`` (+ ``codes [B, T, fq]`` and, with ``record``, the
+        returns ``{"motion": [B, T, D]}`` (+ ``codes [B, T, fq]``, ``detectors [B, T, 2]`` for a
+        model with frame detectors, applied to the output by ``detectors.apply``, and, with ``record``, the
         per-step intermediates ``audio_features``, ``decoder_input`` (before PPE),
         ``decoder_output``, ``features``)."""
         if num_frames is None:
@@ -280,6 +291,8 @@ class SpeechToMotion(nn.Module):
         result = {"motion": torch.stack(out["motion"], 1) if t_total else torch.zeros(b, 0, self.cfg.motion_dim)}
         if out["codes"]:
             result["codes"] = torch.stack(out["codes"], 1)
+        if self.cfg.detectors is not None:
+            result["detectors"] = self.detect(a)
         if record:
             result["audio_features"] = a
             for key in ("decoder_input", "decoder_output", "features"):

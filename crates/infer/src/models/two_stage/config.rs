@@ -322,6 +322,53 @@ pub struct Stage2Config {
     pub encoder: EncoderConfig,
     /// The stage-1 prior (`two_stage`).
     pub prior: Option<VqVaeConfig>,
+    /// The floors of the frame detectors (`detectors.DetectorsConfig`), if the model has them.
+    pub detectors: Option<DetectorsConfig>,
+}
+
+/// `architecture.detectors`: how the two frame detectors' probabilities floor the output (see
+/// [`super::detectors`]). Either floor may be off; the detectors' tensors are there regardless.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq)]
+pub struct DetectorsConfig {
+    /// The floor of the seal fraction: `max(s, ramp(P(sealed)))`.
+    #[serde(default)]
+    pub seal: Option<Ramp>,
+    /// The floor of jawOpen: `max(jawOpen, jaw_open·ramp(P(open vowel)))`.
+    #[serde(default)]
+    pub open: Option<Ramp>,
+}
+
+/// `jaw_open·clamp((p − from)/(to − from), 0, 1)` of a detector's probability `p`.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+pub struct Ramp {
+    /// The probability where the ramp leaves 0.
+    #[serde(rename = "from")]
+    pub start: f32,
+    /// The probability where it reaches its top.
+    #[serde(rename = "to")]
+    pub end: f32,
+    /// Its top (1 for the seal floor).
+    #[serde(default = "one_f32")]
+    pub jaw_open: f32,
+}
+
+impl Ramp {
+    /// The ramp's value at probability `p`.
+    pub fn at(&self, p: f32) -> f32 {
+        self.jaw_open * ((p - self.start) / (self.end - self.start)).clamp(0.0, 1.0)
+    }
+
+    fn validate(&self, which: &str) -> Result<(), ModelError> {
+        let ordered = 0.0 <= self.start && self.start < self.end && self.end <= 1.0;
+        if !(ordered && (0.0..=1.0).contains(&self.jaw_open)) {
+            return Err(ModelError::Config(format!(
+                "detectors.{which}: needs 0 <= from < to <= 1 and jaw_open in 0..=1, got from {}, \
+                 to {}, jaw_open {}",
+                self.start, self.end, self.jaw_open
+            )));
+        }
+        Ok(())
+    }
 }
 
 impl Default for Stage2Config {
@@ -341,6 +388,7 @@ impl Default for Stage2Config {
             align_right: 0,
             encoder: EncoderConfig::LogMel(LogMelEncoderConfig::default()),
             prior: None,
+            detectors: None,
         }
     }
 }
@@ -547,6 +595,9 @@ impl VqVaeConfig {
 fn one() -> f64 {
     1.0
 }
+fn one_f32() -> f32 {
+    1.0
+}
 fn yes() -> bool {
     true
 }
@@ -683,6 +734,20 @@ impl ModelConfig {
                 return Err(ModelError::Unsupported(format!(
                     "system {other:?} (this runtime runs two_stage and no_codebook)"
                 )));
+            }
+        }
+        if let Some(det) = &arch.detectors {
+            if self.motion_space != MotionSpace::Arkit52
+                || self.mouth_close != Some(MouthClose::SealFraction)
+            {
+                return bad("frame detectors need an arkit52 model with mouth_close \
+                            seal_fraction"
+                    .into());
+            }
+            for (which, ramp) in [("seal", &det.seal), ("open", &det.open)] {
+                if let Some(r) = ramp {
+                    r.validate(which)?;
+                }
             }
         }
         match (&arch.encoder, &self.frontend) {

@@ -10,6 +10,7 @@
 //!   (`models/layers.py`);
 //! - [`speech_encoder`]: the log-mel and wav2vec 2.0 speech encoders (`models/speech_encoder.py`);
 //! - [`stage2`]: the autoregressive decoder and its heads (`models/stage2.py`);
+//! - [`detectors`]: the frame detectors that floor the seal and the jaw (`detectors.py`);
 //! - [`vqvae`]: the quantizer and the causal prior decoder (`models/vqvae.py`);
 //! - [`kernels`]: the vectorised exp, GELU and attention of one query;
 //! - [`stream`]: the whole model run incrementally ([`MotionStream`]).
@@ -21,6 +22,7 @@
 //! the input), there is no length limit, and a stream's frames equal the offline ones to the bit.
 
 pub mod config;
+pub mod detectors;
 pub mod features;
 pub mod kernels;
 pub mod layers;
@@ -35,7 +37,10 @@ use std::path::Path;
 
 use facetalk_core::{Motion, Tensor, Weights};
 
-use self::config::{EncoderConfig, FrontEnd, ModelConfig, MotionSpace, MouthClose};
+use self::config::{
+    DetectorsConfig, EncoderConfig, FrontEnd, ModelConfig, MotionSpace, MouthClose,
+};
+use self::detectors::Detection;
 use self::features::LogMel;
 use self::speech_encoder::{LogMelSpeechEncoder, Wav2Vec2SpeechEncoder};
 use self::stage2::{DecodeTrace, SpeechToMotion};
@@ -125,6 +130,8 @@ pub struct Trace {
     pub codes: Vec<Vec<usize>>,
     /// The motion in model units (before dividing by `motion_scale`), `T` rows of `D`.
     pub motion: Vec<Vec<f32>>,
+    /// The frame detectors' probabilities, `T` of them (empty for a model without detectors).
+    pub detections: Vec<Detection>,
 }
 
 /// An exported two-stage (or `no_codebook`) model, loaded.
@@ -261,6 +268,7 @@ impl TwoStageModel {
             decode: rec.decode,
             codes: decoded.codes,
             motion: decoded.motion,
+            detections: decoded.detections,
         })
     }
 
@@ -295,17 +303,13 @@ impl TwoStageModel {
             Pipeline::offline(&self.config, &self.encoder, &self.stage2, samples, style);
         let mut out = stage2::Decoded {
             motion: Vec::with_capacity(frames),
-            codes: Vec::new(),
+            ..Default::default()
         };
         for block in samples.chunks(OFFLINE_BLOCK) {
-            let decoded = pipeline.push(block, rec.as_deref_mut())?;
-            out.motion.extend(decoded.motion);
-            out.codes.extend(decoded.codes);
+            out.append(pipeline.push(block, rec.as_deref_mut())?);
             on_progress(out.motion.len(), frames);
         }
-        let decoded = pipeline.finish(rec)?;
-        out.motion.extend(decoded.motion);
-        out.codes.extend(decoded.codes);
+        out.append(pipeline.finish(rec)?);
         on_progress(out.motion.len(), frames);
         Ok(out)
     }
@@ -342,11 +346,7 @@ impl TwoStageModel {
         on_progress: &mut dyn FnMut(usize, usize),
     ) -> Result<Animation, ModelError> {
         let decoded = self.run(samples_16k, style, None, on_progress)?;
-        let frames: Vec<Vec<f32>> = decoded
-            .motion
-            .into_iter()
-            .map(|row| self.units.apply(row))
-            .collect();
+        let frames = self.units.apply_all(decoded);
         let fps = self.config.fps as f32;
         match self.config.motion_space {
             MotionSpace::Arkit52 => {
@@ -367,7 +367,8 @@ impl TwoStageModel {
     }
 }
 
-/// How the network's output rows become data units: divided by `motion_scale`, and for
+/// How the network's output rows become data units: divided by `motion_scale`, floored by the
+/// frame detectors where the model has them ([`DetectorsConfig::floor`]), and for
 /// [`MouthClose::SealFraction`] models the seal fraction in the `mouthClose` column turned back
 /// into the ARKit weight `clamp(s, 0, 1)·clamp(jawOpen, 0, 1)`. Shared by
 /// [`TwoStageModel::animate`] and [`MotionStream`], so both give the same values.
@@ -376,6 +377,8 @@ pub(crate) struct OutputUnits {
     scale: f32,
     /// `(mouthClose, jawOpen)` columns of a seal-fraction model.
     seal: Option<(usize, usize)>,
+    /// The detectors' floors (a seal-fraction model only: `validate` checks it).
+    detectors: Option<DetectorsConfig>,
 }
 
 impl OutputUnits {
@@ -398,16 +401,31 @@ impl OutputUnits {
         Ok(Self {
             scale: config.motion_scale as f32,
             seal,
+            detectors: config.architecture.detectors,
         })
     }
 
-    /// One output row in data units.
-    pub(crate) fn apply(&self, row: Vec<f32>) -> Vec<f32> {
+    /// One output row in data units, with the detectors' probabilities of its frame if the
+    /// model has detectors.
+    pub(crate) fn apply(&self, row: Vec<f32>, detection: Option<Detection>) -> Vec<f32> {
         let mut row: Vec<f32> = row.into_iter().map(|v| v / self.scale).collect();
         if let Some((close, jaw)) = self.seal {
+            if let (Some(floors), Some(p)) = (&self.detectors, detection) {
+                floors.floor(&mut row, p, close, jaw);
+            }
             row[close] = row[close].clamp(0.0, 1.0) * row[jaw].clamp(0.0, 1.0);
         }
         row
+    }
+
+    /// Every decoded frame in data units ([`apply`](Self::apply)).
+    pub(crate) fn apply_all(&self, decoded: stage2::Decoded) -> Vec<Vec<f32>> {
+        let mut detections = decoded.detections.into_iter();
+        decoded
+            .motion
+            .into_iter()
+            .map(|row| self.apply(row, detections.next()))
+            .collect()
     }
 }
 
@@ -420,6 +438,7 @@ mod tests {
         let units = OutputUnits {
             scale: 1.0,
             seal: Some((1, 0)),
+            detectors: None,
         };
         let rows = [
             vec![0.4, 1.0, 0.3],
@@ -427,7 +446,7 @@ mod tests {
             vec![0.3, 1.7, 0.0],
             vec![-0.1, 0.9, 0.0],
         ];
-        let out: Vec<Vec<f32>> = rows.into_iter().map(|r| units.apply(r)).collect();
+        let out: Vec<Vec<f32>> = rows.into_iter().map(|r| units.apply(r, None)).collect();
         let close: Vec<f32> = out.iter().map(|f| f[1]).collect();
         assert_eq!(close, vec![0.4, 0.1, 0.3, 0.0]);
         assert_eq!(out[0][2], 0.3, "other channels are untouched");

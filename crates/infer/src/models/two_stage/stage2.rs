@@ -5,12 +5,16 @@
 //! a key/value cache (optionally the last `self_attn_window` frames), cross-attention to the audio
 //! frames `i − align_left ..= i + align_right` with keys and values projected once — and the final
 //! `norm`; then `two_stage`: `feat_map` → quantizer → causal prior decoder step; `no_codebook`:
-//! `motion_head`.
+//! `motion_head`. A model with frame detectors ([`super::detectors`]) also returns their
+//! probabilities per frame.
+
+use std::collections::VecDeque;
 
 use facetalk_core::ops::InvariantLinear;
 use facetalk_core::{Tensor, Weights};
 
 use super::config::Stage2Config;
+use super::detectors::{Detection, FrameDetectors};
 use super::layers::{
     Bias, DecoderLayer, Distance, KvCache, LN_EPS, MemoryCache, key_range, load_linear,
     neg_alibi_slopes, norm_rows,
@@ -42,6 +46,7 @@ pub struct SpeechToMotion {
     layers: Vec<DecoderLayer>,
     norm: LayerNorm,
     head: Head,
+    detectors: Option<FrameDetectors>,
     ppe: PeriodicPositionalEncoding,
     neg_slopes: Vec<f32>,
 }
@@ -66,6 +71,8 @@ pub struct Decoded {
     pub motion: Vec<Vec<f32>>,
     /// Code indices, rows of `fq` (`two_stage`; empty otherwise).
     pub codes: Vec<Vec<usize>>,
+    /// The frame detectors' probabilities, one per frame (empty for a model without them).
+    pub detections: Vec<Detection>,
 }
 
 /// The state of a decode over a growing utterance: the audio keys and values seen so far, the
@@ -78,6 +85,17 @@ pub struct DecoderState {
     prior: Option<PriorState>,
     prev: Vec<f32>,
     next: usize,
+    /// The detectors' probabilities of the audio rows not yet decoded.
+    detections: VecDeque<Detection>,
+}
+
+impl Decoded {
+    /// Appends the frames of a later decode.
+    pub fn append(&mut self, later: Decoded) {
+        self.motion.extend(later.motion);
+        self.codes.extend(later.codes);
+        self.detections.extend(later.detections);
+    }
 }
 
 impl DecoderState {
@@ -126,6 +144,10 @@ impl SpeechToMotion {
                 .collect::<Result<_, _>>()?,
             norm: LayerNorm::load(&dec.pp("norm"), d, LN_EPS)?,
             head,
+            detectors: match cfg.detectors {
+                Some(_) => Some(FrameDetectors::load(w, d)?),
+                None => None,
+            },
             ppe: PeriodicPositionalEncoding::new_f64(d, cfg.ppe_period()),
             neg_slopes: neg_alibi_slopes(cfg.n_heads),
             cfg: cfg.clone(),
@@ -151,14 +173,18 @@ impl SpeechToMotion {
             prior: None,
             prev: vec![0.0; self.cfg.motion_dim],
             next: 0,
+            detections: VecDeque::new(),
         }
     }
 
     /// Appends audio feature rows (after [`audio_features`](Self::audio_features)): the
-    /// cross-attention keys and values of every layer.
+    /// cross-attention keys and values of every layer, and the frame detectors' probabilities.
     pub fn push_audio(&self, state: &mut DecoderState, audio: &[f32]) -> Result<(), ModelError> {
         for (layer, memory) in self.layers.iter().zip(&mut state.memory) {
             layer.push_memory(audio, memory)?;
+        }
+        if let Some(detectors) = &self.detectors {
+            state.detections.extend(detectors.forward(audio)?);
         }
         Ok(())
     }
@@ -229,6 +255,7 @@ impl SpeechToMotion {
                 tr.decoder_output.push(h);
             }
             out.motion.push(m.clone());
+            out.detections.extend(state.detections.pop_front());
             state.prev = m;
             state.next += 1;
         }

@@ -422,11 +422,7 @@ impl<'m> MotionStream<'m> {
 
     fn emit(&mut self, decoded: Decoded) -> Vec<Vec<f32>> {
         self.emitted += decoded.motion.len();
-        decoded
-            .motion
-            .into_iter()
-            .map(|row| self.units.apply(row))
-            .collect()
+        self.units.apply_all(decoded)
     }
 
     /// Frames returned so far (the index of the next frame).
