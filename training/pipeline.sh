@@ -46,9 +46,9 @@ whisper_quiet_if_missing() {
     --out "$WHISPER_QUIET" --corpus "$CORPUS" --corpus-minutes 60 --steps 900 --lr 2e-4 --seed 1
 }
 
-# select_on_real_speech NAME: the checkpoint of $OUT/NAME whose worst class on the real-speech
-# selection split is best, exported to $OUT/export/NAME and scored on the held-out test split
-# (training/results/selection_NAME.json).
+# select_on_real_speech NAME: the checkpoint of $OUT/NAME whose class shares on the real-speech
+# selection split are best, the worst class first (select_real's rule), exported to
+# $OUT/export/NAME and scored on the held-out test split (training/results/selection_NAME.json).
 select_on_real_speech() {
   "$PY" -m facetalk_train.select_real --run "$OUT/$1" --out "$OUT/export/$1" --rig "$CORPUS/rig.npz" \
     --results "training/results/selection_$1.json"

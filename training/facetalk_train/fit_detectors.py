@@ -1,7 +1,11 @@
 """Fits the frame detectors (``detectors``) of a two-stage checkpoint: both logistic units on the
-training split's utterances, the rest of the model frozen, then one checkpoint per setting of the
-floors' ramps (``detect_<k>.pt``; ``detect_00.pt`` has no floors), which ``select_real --run``
-scores like a run's steps; ``settings.json`` lists them.
+training split's utterances, the rest of the model frozen; then, for each setting of the floors'
+ramps in the grid, the lip-vertex error (LVE) on the corpus's ``val`` split. A setting whose LVE
+there is above the unfloored model's is dropped (the floors must not cost lip accuracy on the
+synthetic speech the motion is known for); each kept one is written as a checkpoint
+(``detect_<k>.pt``, ``k`` its place in the grid; ``detect_00.pt``, without floors, always), which
+``select_real --run`` scores like a run's steps. ``settings.json`` lists every setting with its
+validation LVE and whether it was kept.
 
     python -m facetalk_train.fit_detectors --checkpoint training/out/RUN/step_600.pt \\
         --out training/out/RUN_detectors [--threads 2]
@@ -16,12 +20,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .arkit import MOUTH_CLOSE
+from .arkit import MOUTH_CLOSE, decode_seal
 from .data import Corpus, DataConfig, MotionDataset
-from .detectors import DetectorsConfig, Ramp
+from .detectors import DetectorsConfig, Ramp, apply
 from .engine import load_checkpoint, save_checkpoint
-from .evaluate import phone_events
+from .evaluate import Rig, lip_errors, phone_events
 from .export import model_from_checkpoint
+from .features import FrontEndConfig
+from .inference import model_inputs
 from .validate_real import OPEN_VOWELS, read_phones
 
 SEAL_LABEL = 0.5  # a frame is "sealed" from this seal fraction up
@@ -29,9 +35,10 @@ EPOCHS = 30
 BATCH = 1024
 LR = 1e-3
 WEIGHT_DECAY = 1e-4
-# The floors' settings written as candidates: (seal from, to), (open from, to, jaw_open); None: off.
-GRID_SEAL = (None, (0.2, 0.4), (0.3, 0.5), (0.4, 0.6))
-GRID_OPEN = (None, (0.3, 0.6, 0.3), (0.4, 0.7, 0.3), (0.5, 0.8, 0.3))
+# The floors' settings tried: (seal from, to), (open from, to, jaw_open); None: off.
+GRID_SEAL = (None, (0.2, 0.4), (0.3, 0.5), (0.4, 0.6), (0.5, 0.7), (0.6, 0.8), (0.7, 0.9))
+GRID_OPEN = (None, (0.3, 0.6, 0.3), (0.5, 0.8, 0.2), (0.6, 0.9, 0.2))
+GATE_SPLIT = "val"
 
 
 def open_vowel_frames(phones, frames: int, fps: int) -> np.ndarray:
@@ -83,6 +90,38 @@ def fit(x: torch.Tensor, y: torch.Tensor, seed: int = 0) -> tuple[torch.Tensor, 
     return weight.detach(), bias.detach()
 
 
+@torch.no_grad()
+def gate_outputs(model, corpus: Corpus, frontend: dict, styles: list[str]) -> list[tuple]:
+    """``(motion [T, 52] in data units with the seal fraction, probabilities [T, 2], truth
+    vertices [T, V, 3])`` of each utterance of the ``GATE_SPLIT`` split, as ``evaluate`` runs a
+    system (style by name, else the first)."""
+    rig = Rig.load(corpus.root / "rig.npz")
+    out = []
+    for u in corpus.split(GATE_SPLIT):
+        style = styles.index(u.style) if u.style in styles else 0
+        batch = model_inputs(corpus.load_audio(u.id), {"frontend": frontend, "fps": corpus.cfg.fps}, style)
+        gen = model.generate(batch, batch["num_frames"])
+        truth = corpus.load_vertices(u.id)
+        if truth is None:
+            truth = rig.deform(corpus.load_motion(u.id, raw=True) / corpus.cfg.motion_scale)
+        out.append((gen["motion"][0].numpy() / corpus.cfg.motion_scale, gen["detectors"][0].numpy(), truth))
+    return out
+
+
+def gate_lve(outputs, det: DetectorsConfig, rig: Rig, lips, unit_to_mm: float = 1000.0) -> float:
+    """The mean per-frame maximum lip-vertex error (mm) of ``gate_outputs`` floored by ``det``
+    (``evaluate``'s LVE, computed on the lip vertices alone)."""
+    lips = np.asarray(lips)
+    lip_rig = Rig(rig.neutral[lips], rig.deltas[:, lips])
+    every = np.arange(len(lips))
+    errors = []
+    for motion, probs, truth in outputs:
+        pred = lip_rig.deform(decode_seal(apply(motion, probs, det.to_dict())))
+        t = min(len(pred), len(truth))
+        errors.append(lip_errors(truth[:t, lips] * unit_to_mm, pred[:t] * unit_to_mm, every))
+    return float(np.concatenate(errors).mean())
+
+
 def grid() -> list[DetectorsConfig]:
     """The candidates' floors, ``detect_00`` (none) first."""
     return [DetectorsConfig(Ramp(*s) if s else None, Ramp(*o) if o else None) for s in GRID_SEAL for o in GRID_OPEN]
@@ -112,18 +151,32 @@ def main(argv=None):
             logits = x @ weight.t() + bias
         accuracy = ((logits > 0).float() == y).float().mean(0).tolist()
         print(f"fitted on {len(x)} frames; positives {y.mean(0).tolist()}; accuracy {accuracy}")
+        tensors = dict(state["model"], **{"detectors.weight": weight, "detectors.bias": bias})
+        with_units = model_from_checkpoint(dict(state, model=tensors,
+                                                model_config=dict(mc, detectors=DetectorsConfig().to_dict())))
+        frontend = FrontEndConfig(**data["frontend"]).to_dict()
+        outputs = gate_outputs(with_units, corpus, frontend, state.get("styles", []))
+        rig = Rig.load(corpus.root / "rig.npz")
+        lips = json.loads((corpus.root / "regions.json").read_text())["lips"]
+        base = None
         settings = []
         for k, det in enumerate(grid()):
+            lve = gate_lve(outputs, det, rig, lips)
+            base = lve if base is None else base
+            kept = k == 0 or lve <= base
+            print(f"detect_{k:02d} {det.to_dict()}: {GATE_SPLIT} LVE {lve:.4f} mm{'' if kept else ' (dropped)'}")
+            settings.append({"checkpoint": f"detect_{k:02d}.pt", **det.to_dict(), f"{GATE_SPLIT}_lve_mm": lve,
+                             "kept": kept})
+            if not kept:
+                continue
             out = {key: v for key, v in state.items() if key not in ("optimizer", "rng")}
             out["model_config"] = dict(mc, detectors=det.to_dict())
             out["config"] = dict(state["config"], model=out["model_config"])
-            out["model"] = dict(state["model"], **{"detectors.weight": weight.clone(), "detectors.bias": bias.clone()})
+            out["model"] = {key: v.clone() for key, v in tensors.items()}
             out["detectors"] = {"base": str(a.checkpoint), "frames": len(x), "train_accuracy": accuracy}
-            path = a.out / f"detect_{k:02d}.pt"
-            save_checkpoint(path, **out)
-            settings.append({"checkpoint": path.name, **det.to_dict()})
+            save_checkpoint(a.out / f"detect_{k:02d}.pt", **out)
         (a.out / "settings.json").write_text(json.dumps(settings, indent=2) + "\n")
-        print(f"wrote {len(settings)} candidates to {a.out}")
+        print(f"wrote {sum(s['kept'] for s in settings)} of {len(settings)} settings to {a.out}")
     except (OSError, KeyError, ValueError, RuntimeError) as e:
         raise SystemExit(f"detectors: {e}") from e
 

@@ -292,7 +292,7 @@ def write_default_case(model_dir: Path, wav: Path, out_root: Path) -> Path:
     meta["model_sha256"] = config["tensors"]["sha256"]
     directory = out_root / "default_model"
     directory.mkdir(parents=True, exist_ok=True)
-    tensors = {k: io[k].detach().float().contiguous() for k in DEFAULT_CASE_TENSORS}
+    tensors = {k: io[k].detach().float().contiguous() for k in DEFAULT_CASE_TENSORS + ("detectors",) if k in io}
     save_file(tensors, directory / "io.safetensors", metadata={"format": "pt"})
     (directory / "io.json").write_text(dumps(meta))
     return directory

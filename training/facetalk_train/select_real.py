@@ -3,8 +3,10 @@
 of ``interpolate`` and ``detect_*.pt`` of ``fit_detectors``) is exported and
 scored by ``validate_real`` on the recordings of the ``selection`` split only; the one whose worst
 class (bilabial closure, open-vowel opening, pause rest, rest in quiet: ``validate_real.quiet_rest``)
-is highest wins, ties going to the later step (between equal steps, to the first listed:
-``detect_00``, without floors, before the other ``detect_*``). It is exported to ``--out`` and scored on the
+is highest wins; equal worst classes are decided by the second worst, and so on (``leximin``;
+since 2026-12-24, thirteenth session: before, such ties went to the later step); then ties go
+to the later step, and between equal steps to the first listed (``detect_00``, without floors,
+before the other ``detect_*``). It is exported to ``--out`` and scored on the
 held-out ``test`` split, which played no part in the choice.
 
     python -m facetalk_train.select_real --run training/out/two_stage_whisper --out EXPORT_DIR \\
@@ -37,9 +39,10 @@ from .validate_real import DEFAULT_DATA, REPO, SELECTION_SOURCES, validate
 CLASSES = ("bilabial_closure", "open_vowel_opening", "pause_rest", "quiet_rest")
 
 
-def worst_class(overall: dict) -> float:
-    """The lowest of the three class shares (a missing class counts as 0)."""
-    return min(overall.get(c) or 0.0 for c in CLASSES)
+def leximin(overall: dict) -> tuple[float, ...]:
+    """The class shares from the lowest up: compared in order, the worst class decides, then the
+    second worst, and so on (a missing class counts as 0)."""
+    return tuple(sorted(overall.get(c) or 0.0 for c in CLASSES))
 
 
 def checkpoints(run: Path, prefix: str = "") -> list[tuple[str, Path]]:
@@ -76,7 +79,7 @@ def select(runs: list[Path], data: Path, rig: Rig, regions: dict,
             scores[label] = {"checkpoint": str(path), "step": step, **r["systems"][label]["overall"]}
             print(f"{label:24s} step {scores[label]['step']}: " + "  ".join(
                 f"{c} {100 * (scores[label][c] or 0):.1f}%" for c in CLASSES))
-    best = max(scores, key=lambda k: (worst_class(scores[k]), scores[k]["step"] or 0))
+    best = max(scores, key=lambda k: (leximin(scores[k]), scores[k]["step"] or 0))
     return best, Path(scores[best]["checkpoint"]), scores
 
 
@@ -105,7 +108,8 @@ def main(argv=None):
         test = validate({label: a.out}, a.data, rig, regions, split="test", by_file=True)
     except (OSError, ValueError, KeyError) as e:
         raise SystemExit(f"select_real: {e}") from e
-    result = {"run": str(a.run[0]) if len(a.run) == 1 else [str(r) for r in a.run], "chosen": label, "rule": "max over checkpoints of the worst class on the selection split",
+    result = {"run": str(a.run[0]) if len(a.run) == 1 else [str(r) for r in a.run], "chosen": label,
+              "rule": "max over checkpoints of the class shares on the selection split, lowest first (leximin)",
               "selection_sources": list(sources),
               "selection": scores, "test": test["systems"][label], "settings": test["settings"]}
     a.results.parent.mkdir(parents=True, exist_ok=True)

@@ -7,7 +7,7 @@ from safetensors.torch import load_file
 
 from facetalk_train.export import load_exported
 from facetalk_train.make_parity_fixtures import CASES, OUT, ROOT, write_case, write_default_case
-from facetalk_train.inference import model_inputs
+from facetalk_train.inference import animate, model_inputs
 
 
 def assert_close_json(a, b, path="io.json"):
@@ -59,6 +59,11 @@ def test_exported_fixture_models_reproduce_their_outputs():
         assert torch.allclose(out["motion"][0], io["motion"], atol=1e-5)
         if "code_indices" in meta:
             assert out["codes"][0].tolist() == meta["code_indices"]
+        assert ("detectors" in out) == ("detectors" in io), name
+        if "detectors" in io:
+            assert torch.allclose(out["detectors"][0], io["detectors"], atol=1e-5)
+        output = torch.from_numpy(animate(model, config, io["audio"].numpy(), meta["style"]))
+        assert torch.allclose(output, io["output"], atol=1e-5), name
 
 
 def test_the_default_model_case_is_reproduced(tmp_path):

@@ -2,7 +2,7 @@
 
 import pytest
 
-from facetalk_train.select_real import candidates, checkpoints, worst_class
+from facetalk_train.select_real import candidates, checkpoints, leximin
 
 
 def touch(run, *names):
@@ -34,9 +34,12 @@ def test_a_run_without_checkpoints_is_an_error_naming_it(tmp_path):
         checkpoints(tmp_path / "empty")
 
 
-def test_the_worst_class_decides_and_a_missing_class_counts_as_zero():
+def test_the_worst_class_decides_then_the_next_and_a_missing_class_counts_as_zero():
     scores = {"bilabial_closure": 0.9, "open_vowel_opening": 0.7, "pause_rest": 0.95, "quiet_rest": 1.0}
-    assert worst_class(scores) == 0.7
-    assert worst_class({**scores, "quiet_rest": 0.4}) == 0.4  # a face that does not rest in silence loses
-    assert worst_class({**scores, "bilabial_closure": None}) == 0.0
-    assert worst_class({k: v for k, v in scores.items() if k != "quiet_rest"}) == 0.0
+    assert leximin(scores) == (0.7, 0.9, 0.95, 1.0)
+    assert leximin({**scores, "quiet_rest": 0.4})[0] == 0.4  # a face that does not rest in silence loses
+    assert leximin({**scores, "bilabial_closure": None})[0] == 0.0
+    assert leximin({k: v for k, v in scores.items() if k != "quiet_rest"})[0] == 0.0
+    # Equal worst classes: the second worst decides, whichever class it is.
+    assert leximin({**scores, "bilabial_closure": 0.96}) > leximin(scores)
+    assert leximin({**scores, "open_vowel_opening": 0.71}) > leximin({**scores, "bilabial_closure": 0.99})
