@@ -91,11 +91,10 @@ def fit(x: torch.Tensor, y: torch.Tensor, seed: int = 0) -> tuple[torch.Tensor, 
 
 
 @torch.no_grad()
-def gate_outputs(model, corpus: Corpus, frontend: dict, styles: list[str]) -> list[tuple]:
-    """``(motion [T, 52] in data units with the seal fraction, probabilities [T, 2], truth
-    vertices [T, V, 3])`` of each utterance of the ``GATE_SPLIT`` split, as ``evaluate`` runs a
-    system (style by name, else the first)."""
-    rig = Rig.load(corpus.root / "rig.npz")
+def gate_outputs(model, corpus: Corpus, frontend: dict, styles: list[str], rig: Rig, lips) -> list[tuple]:
+    """``(motion [T, 52] in data units with the seal fraction, probabilities [T, 2], the truth's
+    lip vertices [T, len(lips), 3])`` of each utterance of the ``GATE_SPLIT`` split, as
+    ``evaluate`` runs a system (style by name, else the first)."""
     out = []
     for u in corpus.split(GATE_SPLIT):
         style = styles.index(u.style) if u.style in styles else 0
@@ -104,13 +103,14 @@ def gate_outputs(model, corpus: Corpus, frontend: dict, styles: list[str]) -> li
         truth = corpus.load_vertices(u.id)
         if truth is None:
             truth = rig.deform(corpus.load_motion(u.id, raw=True) / corpus.cfg.motion_scale)
-        out.append((gen["motion"][0].numpy() / corpus.cfg.motion_scale, gen["detectors"][0].numpy(), truth))
+        out.append((gen["motion"][0].numpy() / corpus.cfg.motion_scale, gen["detectors"][0].numpy(),
+                    np.asarray(truth[:, lips], np.float32)))
     return out
 
 
 def gate_lve(outputs, det: DetectorsConfig, rig: Rig, lips, unit_to_mm: float = 1000.0) -> float:
-    """The mean per-frame maximum lip-vertex error (mm) of ``gate_outputs`` floored by ``det``
-    (``evaluate``'s LVE, computed on the lip vertices alone)."""
+    """The mean per-frame maximum lip-vertex error (mm) of ``gate_outputs`` (made with the same
+    ``lips``) floored by ``det``: ``evaluate``'s LVE, computed on the lip vertices alone."""
     lips = np.asarray(lips)
     lip_rig = Rig(rig.neutral[lips], rig.deltas[:, lips])
     every = np.arange(len(lips))
@@ -118,7 +118,7 @@ def gate_lve(outputs, det: DetectorsConfig, rig: Rig, lips, unit_to_mm: float = 
     for motion, probs, truth in outputs:
         pred = lip_rig.deform(decode_seal(apply(motion, probs, det.to_dict())))
         t = min(len(pred), len(truth))
-        errors.append(lip_errors(truth[:t, lips] * unit_to_mm, pred[:t] * unit_to_mm, every))
+        errors.append(lip_errors(truth[:t] * unit_to_mm, pred[:t] * unit_to_mm, every))
     return float(np.concatenate(errors).mean())
 
 
@@ -155,9 +155,9 @@ def main(argv=None):
         with_units = model_from_checkpoint(dict(state, model=tensors,
                                                 model_config=dict(mc, detectors=DetectorsConfig().to_dict())))
         frontend = FrontEndConfig(**data["frontend"]).to_dict()
-        outputs = gate_outputs(with_units, corpus, frontend, state.get("styles", []))
         rig = Rig.load(corpus.root / "rig.npz")
         lips = json.loads((corpus.root / "regions.json").read_text())["lips"]
+        outputs = gate_outputs(with_units, corpus, frontend, state.get("styles", []), rig, lips)
         base = None
         settings = []
         for k, det in enumerate(grid()):
@@ -178,7 +178,7 @@ def main(argv=None):
         (a.out / "settings.json").write_text(json.dumps(settings, indent=2) + "\n")
         print(f"wrote {sum(s['kept'] for s in settings)} of {len(settings)} settings to {a.out}")
     except (OSError, KeyError, ValueError, RuntimeError) as e:
-        raise SystemExit(f"detectors: {e}") from e
+        raise SystemExit(f"fit_detectors: {e}") from e
 
 
 if __name__ == "__main__":
