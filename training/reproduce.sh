@@ -39,18 +39,24 @@ default_chain() {
   STAGE1=stage1_arkit stage stage2 stage2_whisper_quiet_lead two_stage_whisper_quiet_lead \
     --set train.keep_checkpoints=true "$@"
   select_on_real_speech two_stage_whisper_quiet_lead
-  # What ships (assets/model): the chosen checkpoint fine-tuned with the frames weighted by their
-  # seal (data.closure_weight 10) and jawOpen (data.open_weight 40), that run's checkpoint chosen
-  # on real speech.
+  # The chosen checkpoint fine-tuned with the frames weighted by their seal (data.closure_weight
+  # 10) and jawOpen (data.open_weight 40), that run's checkpoint chosen on real speech.
   stage stage2 stage2_whisper_quiet_lead_cw10_ow40 two_stage_whisper_quiet_lead_cw10_ow40 \
     --set "init_checkpoint=$(chosen_checkpoint two_stage_whisper_quiet_lead)" "$@"
   select_on_real_speech two_stage_whisper_quiet_lead_cw10_ow40
+  # What ships (assets/model): that checkpoint with frame detectors whose floors keep the corpus's
+  # validation LVE, the floors chosen on real speech.
+  "$PY" -m facetalk_train.fit_detectors --checkpoint "$(chosen_checkpoint two_stage_whisper_quiet_lead_cw10_ow40)" \
+    --out "$OUT/two_stage_whisper_quiet_lead_cw10_ow40_detectors" --threads 2 \
+    > "$OUT/two_stage_whisper_quiet_lead_cw10_ow40_detectors.log" 2>&1 \
+    || { echo "fit_detectors failed: see $OUT/two_stage_whisper_quiet_lead_cw10_ow40_detectors.log" >&2; return 1; }
+  select_on_real_speech two_stage_whisper_quiet_lead_cw10_ow40_detectors
   # the log-mel front end (assets/model_logmel, the fast option) against the same prior
   [ "${DEFAULT_ONLY:-0}" = 1 ] || { STAGE1=stage1_arkit stage stage2 stage2_arkit two_stage "$@" && export_model two_stage; }
 }
 if [ "${DEFAULT_ONLY:-0}" = 1 ]; then
   time default_chain "$@"
-  echo "default model (assets/model): $OUT/export/two_stage_whisper_quiet_lead_cw10_ow40"
+  echo "default model (assets/model): $OUT/export/two_stage_whisper_quiet_lead_cw10_ow40_detectors"
   exit 0
 fi
 ablation_chain() {
@@ -79,7 +85,7 @@ for pid in $a $b $c; do wait "$pid" || status=1; done
 echo "training: ${SECONDS} s"
 [ $status = 0 ] || exit 1
 "$PY" -m facetalk_train.evaluate --data "$CORPUS" --out "$RESULTS" \
-  --system "two_stage_whisper=$OUT/export/two_stage_whisper_quiet_lead_cw10_ow40" \
+  --system "two_stage_whisper=$OUT/export/two_stage_whisper_quiet_lead_cw10_ow40_detectors" \
   --system "no_codebook_whisper=$OUT/export/no_codebook_whisper_quiet_lead" \
   --system "voca_style_whisper=$OUT/export/voca_style_whisper_quiet_lead" \
   --system "two_stage_vertex_whisper=$OUT/export/two_stage_vertex_whisper_quiet_lead" \

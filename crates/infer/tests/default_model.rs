@@ -83,6 +83,15 @@ fn matches_pytorch_on_the_sample() {
     let codes: Vec<Vec<usize>> = serde_json::from_value(meta["code_indices"].clone()).unwrap();
     assert_eq!(trace.codes, codes, "code indices differ from PyTorch");
     check("motion", &rows(&trace.motion), tol("motion"));
+    if io.names().iter().any(|n| n == "detectors") {
+        let detections: Vec<Vec<f32>> = trace.detections.iter().map(|p| p.to_vec()).collect();
+        check("detectors", &rows(&detections), tol("activations"));
+    }
+    // What `animate` returns: data units, floored by the detectors, the seal fraction decoded.
+    let Animation::Blendshapes(output) = model.animate(&audio, style).unwrap() else {
+        panic!("an ARKit model");
+    };
+    check("output", &rows(&output.frames), tol("motion"));
 }
 
 /// Vertical opening between the midline vertices of the lip edges, in millimetres.
@@ -139,6 +148,7 @@ fn speaks_the_sample_sentence() {
         &gaps[a..b]
     };
     let (mut bilabials, mut closed, mut open_vowels, mut opened) = (0, 0, 0, 0);
+    let mut bilabial_gaps = Vec::new();
     for p in &phones {
         let label = p.phone.to_string();
         let window = span(p.start_secs, p.end_secs);
@@ -147,16 +157,22 @@ fn speaks_the_sample_sentence() {
         if ["P", "B", "M"].contains(&label.as_str()) {
             bilabials += 1;
             closed += usize::from(min <= 1.0);
+            bilabial_gaps.push(format!("{label} {min:.2}"));
         } else if ["AA", "AE", "AO", "AY", "AW"].contains(&label.as_str()) {
             open_vowels += 1;
             opened += usize::from(max >= 4.0);
         }
     }
-    println!("bilabials closed {closed}/{bilabials}, open vowels opened {opened}/{open_vowels}");
-    // Measured when the model shipped: 4 of the 9 bilabials seal (≤ 1 mm at the midline), all 7
-    // open vowels open ≥ 4 mm (assets/model/MODEL_CARD.md). A retrained model must not do worse.
+    println!(
+        "bilabials closed {closed}/{bilabials} (smallest gap, mm: {}), open vowels opened \
+         {opened}/{open_vowels}",
+        bilabial_gaps.join(", ")
+    );
+    // Measured when the model shipped (2026-12-24, thirteenth session, with its frame
+    // detectors): all 9 bilabials seal (≤ 1 mm at the midline; the least sealed, a B, at
+    // 0.25 mm), all 7 open vowels open ≥ 4 mm. A retrained model must not do worse.
     assert!(
-        closed >= 4,
+        closed >= 9,
         "lips closed at only {closed} of {bilabials} bilabials"
     );
     assert!(
