@@ -7,8 +7,14 @@ synthetic speech the motion is known for); each kept one is written as a checkpo
 ``select_real --run`` scores like a run's steps. ``settings.json`` lists every setting with its
 validation LVE and whether it was kept.
 
+``--real DIR`` adds the frames of labelled real recordings (the layout of
+``training.real_speech.train_set label``: ``manifest.json``, ``audio/``, ``phones/``) to the units'
+training frames, labelled from their forced-aligned phones: sealed within a bilabial (P B M), open
+within an open vowel. Their speakers must then be left out of checkpoint selection
+(``select_real --selection-source``).
+
     python -m facetalk_train.fit_detectors --checkpoint training/out/RUN/step_600.pt \\
-        --out training/out/RUN_detectors [--threads 2]
+        --out training/out/RUN_detectors [--real training/data/real_train/labelled] [--threads 2]
 """
 
 from __future__ import annotations
@@ -21,14 +27,14 @@ import numpy as np
 import torch
 
 from .arkit import MOUTH_CLOSE, decode_seal
-from .data import Corpus, DataConfig, MotionDataset
+from .data import Corpus, DataConfig, MotionDataset, load_audio
 from .detectors import DetectorsConfig, Ramp, apply
 from .engine import load_checkpoint, save_checkpoint
-from .evaluate import Rig, lip_errors, phone_events
+from .evaluate import BILABIALS, Rig, lip_errors, phone_events
 from .export import model_from_checkpoint
 from .features import FrontEndConfig
 from .inference import model_inputs
-from .validate_real import OPEN_VOWELS, read_phones
+from .validate_real import OPEN_VOWELS, load_manifest, read_phones
 
 SEAL_LABEL = 0.5  # a frame is "sealed" from this seal fraction up
 EPOCHS = 30
@@ -41,12 +47,29 @@ GRID_OPEN = (None, (0.3, 0.6, 0.3), (0.5, 0.8, 0.2), (0.6, 0.9, 0.2))
 GATE_SPLIT = "val"
 
 
-def open_vowel_frames(phones, frames: int, fps: int) -> np.ndarray:
-    """``[frames]`` 1 where a frame lies in an open vowel of ``phones`` (``read_phones`` rows)."""
+def phone_frames(phones, frames: int, fps: int, names=frozenset(OPEN_VOWELS)) -> np.ndarray:
+    """``[frames]`` 1 where a frame lies in one of the phones ``names`` (lower case, default the
+    open vowels) of ``phones`` (``read_phones`` rows)."""
     y = np.zeros(frames, np.float32)
-    for s, e in phone_events(phones, fps, set(OPEN_VOWELS)):
-        y[s : e + 1] = 1.0
+    for s, e in phone_events(phones, fps, set(names)):
+        y[s : min(e, frames - 1) + 1] = 1.0
     return y
+
+
+@torch.no_grad()
+def real_frames(model, directory: Path, frontend: dict, fps: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(features [N, d], labels [N, 2])`` of the labelled real recordings in ``directory``:
+    sealed within a bilabial, open within an open vowel (style 0; positional phase 0)."""
+    xs, ys = [], []
+    for entry in load_manifest(directory):
+        batch = model_inputs(load_audio(directory / entry["audio"]), {"frontend": frontend, "fps": fps})
+        t = batch["num_frames"]
+        phones = read_phones(directory / entry["phones"])
+        xs.append(model.encode_audio(batch, t)[0])
+        ys.append(torch.from_numpy(np.stack([phone_frames(phones, t, fps, BILABIALS), phone_frames(phones, t, fps)], 1)))
+    if not xs:
+        raise ValueError(f"{directory}: no recordings")
+    return torch.cat(xs), torch.cat(ys)
 
 
 @torch.no_grad()
@@ -63,7 +86,7 @@ def training_frames(model, corpus: Corpus) -> tuple[torch.Tensor, torch.Tensor]:
         phones = read_phones(corpus.root / "phones" / f"{item['id']}.tsv")
         seal = (motion[:, MOUTH_CLOSE] >= SEAL_LABEL).astype(np.float32)
         xs.append(a)
-        ys.append(torch.from_numpy(np.stack([seal, open_vowel_frames(phones, t, corpus.cfg.fps)], 1)))
+        ys.append(torch.from_numpy(np.stack([seal, phone_frames(phones, t, corpus.cfg.fps)], 1)))
     return torch.cat(xs), torch.cat(ys)
 
 
@@ -133,6 +156,7 @@ def main(argv=None):
     p.add_argument("--out", type=Path, required=True, help="where the candidates are written")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--real", type=Path, help="labelled real recordings whose frames join the training frames")
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
     try:
@@ -146,6 +170,12 @@ def main(argv=None):
         model = model_from_checkpoint(state)
         corpus = Corpus(DataConfig(**data))
         x, y = training_frames(model, corpus)
+        frontend = FrontEndConfig(**data["frontend"]).to_dict()
+        real = None
+        if a.real:
+            xr, yr = real_frames(model, a.real, frontend, corpus.cfg.fps)
+            real = {"set": str(a.real), "frames": len(xr)}
+            x, y = torch.cat([x, xr]), torch.cat([y, yr])
         weight, bias = fit(x, y, a.seed)
         with torch.no_grad():
             logits = x @ weight.t() + bias
@@ -154,7 +184,6 @@ def main(argv=None):
         tensors = dict(state["model"], **{"detectors.weight": weight, "detectors.bias": bias})
         with_units = model_from_checkpoint(dict(state, model=tensors,
                                                 model_config=dict(mc, detectors=DetectorsConfig().to_dict())))
-        frontend = FrontEndConfig(**data["frontend"]).to_dict()
         rig = Rig.load(corpus.root / "rig.npz")
         lips = json.loads((corpus.root / "regions.json").read_text())["lips"]
         outputs = gate_outputs(with_units, corpus, frontend, state.get("styles", []), rig, lips)
@@ -173,7 +202,7 @@ def main(argv=None):
             out["model_config"] = dict(mc, detectors=det.to_dict())
             out["config"] = dict(state["config"], model=out["model_config"])
             out["model"] = {key: v.clone() for key, v in tensors.items()}
-            out["detectors"] = {"base": str(a.checkpoint), "frames": len(x), "train_accuracy": accuracy}
+            out["detectors"] = {"base": str(a.checkpoint), "frames": len(x), "train_accuracy": accuracy, "real": real}
             save_checkpoint(a.out / f"detect_{k:02d}.pt", **out)
         (a.out / "settings.json").write_text(json.dumps(settings, indent=2) + "\n")
         print(f"wrote {sum(s['kept'] for s in settings)} of {len(settings)} settings to {a.out}")

@@ -8,7 +8,7 @@ import torch
 from facetalk_train.arkit import JAW_OPEN, MOUTH_CLOSE
 from facetalk_train.detectors import DetectorsConfig, Ramp, apply
 from facetalk_train.export import build_config
-from facetalk_train.fit_detectors import fit, grid, main, open_vowel_frames
+from facetalk_train.fit_detectors import fit, grid, main, phone_frames
 from facetalk_train.models import build_model
 
 FLOORS = {"seal": {"from": 0.2, "to": 0.4}, "open": {"from": 0.5, "to": 0.7, "jaw_open": 0.3}}
@@ -45,10 +45,11 @@ def test_fit_learns_both_units_on_the_raw_features():
     assert (accuracy > 0.95).all(), accuracy
 
 
-def test_open_vowel_frames_follow_the_phones():
+def test_phone_frames_follow_the_phones():
     phones = [(0.0, 0.1, "sil"), (0.1, 0.2, "AA1"), (0.2, 0.3, "M"), (0.3, 0.4, "ah0")]
-    y = open_vowel_frames(phones, 12, 30)
-    assert y.tolist() == [0, 0, 0, 1, 1, 1, 0, 0, 0, 1, 1, 1]
+    assert phone_frames(phones, 12, 30).tolist() == [0, 0, 0, 1, 1, 1, 0, 0, 0, 1, 1, 1]
+    assert phone_frames(phones, 12, 30, {"m", "b", "p"}).tolist() == [0, 0, 0, 0, 0, 0, 1, 1, 1, 0, 0, 0]
+    assert phone_frames(phones, 10, 30).tolist() == [0, 0, 0, 1, 1, 1, 0, 0, 0, 1]  # cut at the end
 
 
 def test_the_model_returns_probabilities_and_export_needs_a_seal_fraction():
@@ -71,3 +72,30 @@ def test_refuses_a_checkpoint_without_a_seal_fraction(trained, tmp_path):
         main(["--checkpoint", str(trained["two_stage"] / "checkpoint.pt"), "--out", str(tmp_path)])
     with pytest.raises(SystemExit, match="two_stage"):
         main(["--checkpoint", str(trained["no_codebook"] / "checkpoint.pt"), "--out", str(tmp_path)])
+
+
+def test_real_frames_are_labelled_from_the_aligned_phones(tmp_path):
+    import json
+
+    from conftest import TINY_PRIOR, TINY_STAGE2
+    from facetalk_train.data import write_wav
+    from facetalk_train.features import FrontEndConfig
+    from facetalk_train.fit_detectors import real_frames
+    from facetalk_train.models import VQVAE, VQVAEConfig
+
+    prior = VQVAE(VQVAEConfig(**dict(TINY_PRIOR, motion_dim=52)))
+    model = build_model(dict(TINY_STAGE2, system="two_stage", motion_dim=52), prior).eval()
+    (tmp_path / "audio").mkdir()
+    (tmp_path / "phones").mkdir()
+    rng = np.random.default_rng(0)
+    write_wav(tmp_path / "audio/a.wav", (0.1 * rng.standard_normal(16000)).astype(np.float32))
+    (tmp_path / "phones/a.tsv").write_text("0.0\t0.2\tsil\n0.2\t0.3\tM\n0.3\t0.5\tAA1\n0.5\t1.0\tsil\n")
+    entry = {"name": "a", "source": "test", "alignment": "automatic", "audio": "audio/a.wav", "phones": "phones/a.tsv"}
+    (tmp_path / "manifest.json").write_text(json.dumps([entry]))
+    x, y = real_frames(model, tmp_path, FrontEndConfig().to_dict(), 30)
+    assert x.shape == (30, TINY_STAGE2["d_model"]) and y.shape == (30, 2)
+    assert y[:, 0].nonzero().flatten().tolist() == [6, 7, 8]
+    assert y[:, 1].nonzero().flatten().tolist() == [9, 10, 11, 12, 13, 14]
+    (tmp_path / "manifest.json").write_text("[]")
+    with pytest.raises(ValueError, match="no recordings"):
+        real_frames(model, tmp_path, FrontEndConfig().to_dict(), 30)
