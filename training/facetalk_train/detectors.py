@@ -23,6 +23,7 @@ import numpy as np
 
 from .arkit import ARKIT_NAMES
 
+
 @dataclass
 class Ramp:
     """``clip((p − from)/(to − from), 0, 1)``, scaled by ``jaw_open`` for the open floor."""
@@ -32,8 +33,9 @@ class Ramp:
     jaw_open: float = 1.0
 
     def __post_init__(self):
-        if not 0.0 <= self.start < self.end <= 1.0:
-            raise ValueError(f"a detector ramp needs 0 <= from < to <= 1, got {self.start}, {self.end}")
+        if not (0.0 <= self.start < self.end <= 1.0 and 0.0 <= self.jaw_open <= 1.0):
+            raise ValueError(f"a detector ramp needs 0 <= from < to <= 1 and jaw_open in [0, 1], got from "
+                             f"{self.start}, to {self.end}, jaw_open {self.jaw_open}")
 
     def __call__(self, p):
         return self.jaw_open * ((p - self.start) / (self.end - self.start)).clip(0.0, 1.0)

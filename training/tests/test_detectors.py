@@ -26,6 +26,8 @@ def test_floors_raise_the_seal_and_the_jaw_and_never_lower_them():
     assert np.array_equal(apply(motion, probs, {"seal": None, "open": None}), motion)
     with pytest.raises(ValueError, match="from < to"):
         Ramp(0.6, 0.4)
+    with pytest.raises(ValueError, match="jaw_open"):
+        Ramp(0.2, 0.4, 1.5)
 
 
 def test_the_grid_starts_without_floors_and_round_trips():
