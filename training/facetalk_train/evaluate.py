@@ -179,6 +179,17 @@ class PriorReconstruction:
         return decode_seal(recon) if c.cfg.motion_space == "arkit52" and c.cfg.mouth_close == "seal_fraction" else recon
 
 
+def truth_vertices(corpus: Corpus, u, rig: Rig | None) -> np.ndarray:
+    """``u``'s ground-truth vertices ``[T, V, 3]``: the corpus's own, else ``rig`` deformed by its
+    ARKit weights."""
+    gt = corpus.load_vertices(u.id)
+    if gt is None:
+        if rig is None:
+            raise ValueError("no vertices_npy and no rig: cannot evaluate")
+        gt = rig.deform(corpus.load_motion(u.id, raw=True) / corpus.cfg.motion_scale)
+    return gt
+
+
 def evaluate_system(system, corpus: Corpus, utterances, rig: Rig | None, regions: dict,
                     unit_to_mm: float = 1000.0, closure_mm: float = 1.0, tolerance_frames: int = 1,
                     max_closure_s: float = 0.5) -> dict:
@@ -189,11 +200,7 @@ def evaluate_system(system, corpus: Corpus, utterances, rig: Rig | None, regions
     errors, sq_errors, fdd_terms, hits = [], [], [], []
     for u in utterances:
         pred = system.predict(corpus, u)
-        gt = corpus.load_vertices(u.id)
-        if gt is None:
-            if rig is None:
-                raise ValueError("no vertices_npy and no rig: cannot evaluate")
-            gt = rig.deform(corpus.load_motion(u.id, raw=True) / corpus.cfg.motion_scale)
+        gt = truth_vertices(corpus, u, rig)
         if system.motion_space == "arkit52":
             if rig is None:
                 raise ValueError(f"{system.name}: an arkit52 model needs --rig")

@@ -26,14 +26,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .arkit import MOUTH_CLOSE, decode_seal
+from .arkit import MOUTH_CLOSE
 from .data import Corpus, DataConfig, MotionDataset, load_audio
-from .detectors import DetectorsConfig, Ramp, apply
+from .detectors import DetectorsConfig, Ramp
 from .engine import load_checkpoint, save_checkpoint
-from .evaluate import BILABIALS, Rig, lip_errors, phone_events
+from .evaluate import BILABIALS, Rig, lip_errors, phone_events, truth_vertices
 from .export import model_from_checkpoint
 from .features import FrontEndConfig
-from .inference import model_inputs
+from .inference import data_units, model_inputs
 from .validate_real import OPEN_VOWELS, load_manifest, read_phones
 
 SEAL_LABEL = 0.5  # a frame is "sealed" from this seal fraction up
@@ -123,9 +123,7 @@ def gate_outputs(model, corpus: Corpus, frontend: dict, styles: list[str], rig: 
         style = styles.index(u.style) if u.style in styles else 0
         batch = model_inputs(corpus.load_audio(u.id), {"frontend": frontend, "fps": corpus.cfg.fps}, style)
         gen = model.generate(batch, batch["num_frames"])
-        truth = corpus.load_vertices(u.id)
-        if truth is None:
-            truth = rig.deform(corpus.load_motion(u.id, raw=True) / corpus.cfg.motion_scale)
+        truth = truth_vertices(corpus, u, rig)
         out.append((gen["motion"][0].numpy() / corpus.cfg.motion_scale, gen["detectors"][0].numpy(),
                     np.asarray(truth[:, lips], np.float32)))
     return out
@@ -139,7 +137,7 @@ def gate_lve(outputs, det: DetectorsConfig, rig: Rig, lips, unit_to_mm: float = 
     every = np.arange(len(lips))
     errors = []
     for motion, probs, truth in outputs:
-        pred = lip_rig.deform(decode_seal(apply(motion, probs, det.to_dict())))
+        pred = lip_rig.deform(data_units(motion, probs, det.to_dict(), "seal_fraction"))
         t = min(len(pred), len(truth))
         errors.append(lip_errors(truth[:t] * unit_to_mm, pred[:t] * unit_to_mm, every))
     return float(np.concatenate(errors).mean())

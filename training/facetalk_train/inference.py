@@ -29,10 +29,20 @@ def animate(model, config: dict, samples, style: int = 0, record: bool = False):
     the template)."""
     batch = model_inputs(samples, config, style)
     out = model.generate(batch, batch["num_frames"], record=record)
-    motion = out["motion"][0].numpy() / config.get("motion_scale", 1.0)
-    if "detectors" in out:  # the frame detectors' floors (a seal-fraction arkit52 model)
-        names = config.get("blendshape_names") or list(ARKIT_NAMES)
-        motion = apply_detectors(motion, out["detectors"][0].numpy(), config["architecture"]["detectors"], names)
-    if config.get("mouth_close") == "seal_fraction":
-        motion = decode_seal(motion)
+    detections = out["detectors"][0].numpy() if "detectors" in out else None
+    motion = data_units(out["motion"][0].numpy(), detections, config["architecture"].get("detectors"),
+                        config.get("mouth_close"), config.get("motion_scale", 1.0),
+                        config.get("blendshape_names") or list(ARKIT_NAMES))
     return (motion, out, batch) if record else motion
+
+
+def data_units(motion, detections, detectors: dict | None, mouth_close: str | None, motion_scale: float = 1.0,
+               names=ARKIT_NAMES):
+    """The decoder's ``motion [T, D]`` (model units) in data units, as the Rust runtime's output
+    stage makes them: divided by ``motion_scale``, floored by the frame detectors (``detections
+    [T, 2]`` and the ``architecture.detectors`` floors, where the model has them), and a seal
+    fraction decoded to the mouthClose weight (``mouth_close == "seal_fraction"``)."""
+    motion = motion / motion_scale
+    if detections is not None:
+        motion = apply_detectors(motion, detections, detectors, names)
+    return decode_seal(motion) if mouth_close == "seal_fraction" else motion

@@ -40,9 +40,8 @@ from safetensors.torch import save_file
 
 from . import features as fe
 from . import whisper
-from .arkit import decode_seal
-from .detectors import apply as apply_detectors
 from .export import dumps, export
+from .inference import data_units
 from .models import VQVAE, VQVAEConfig, build_model
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -188,11 +187,10 @@ def record(model, fcfg: fe.FrontEndConfig, audio: torch.Tensor, style: int, tabl
         io["normalized_audio"] = ((x - x.mean()) / torch.sqrt(x.var(unbiased=False) + 1e-7))[0]
         io["cnn_features"] = model.speech_encoder.feature_extractor(io["normalized_audio"][None])[0].t().contiguous()
     out = model.generate(batch, t, record=True)
-    motion = out["motion"][0].numpy()
     if "detectors" in out:
         io["detectors"] = out["detectors"][0]
-        motion = apply_detectors(motion, out["detectors"][0].numpy(), model.cfg.detectors)
-    io["output"] = torch.from_numpy((decode_seal(motion) if mouth_close == "seal_fraction" else motion).copy())
+    detections = io["detectors"].numpy() if "detectors" in io else None
+    io["output"] = torch.from_numpy(data_units(out["motion"][0].numpy(), detections, model.cfg.detectors, mouth_close))
     io["encoder_output"] = model.speech_encoder(batch[kind], t)[0]
     io["audio_features"] = out["audio_features"][0]
     io["decoder_input"] = out["decoder_input"][0]
