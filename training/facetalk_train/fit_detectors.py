@@ -37,10 +37,8 @@ from .inference import data_units, model_inputs
 from .validate_real import OPEN_VOWELS, load_manifest, read_phones
 
 SEAL_LABEL = 0.5  # a frame is "sealed" from this seal fraction up
-EPOCHS = 30
-BATCH = 1024
-LR = 1e-3
-WEIGHT_DECAY = 1e-4
+L2 = 1e-4  # the units' weight penalty (on standardised features; not on the biases)
+LBFGS_MAX_ITER = 500
 # The floors' settings tried: (seal from, to), (open from, to, jaw_open); None: off.
 GRID_SEAL = (None, (0.2, 0.4), (0.3, 0.5), (0.4, 0.6), (0.5, 0.7), (0.6, 0.8), (0.7, 0.9))
 GRID_OPEN = (None, (0.3, 0.6, 0.3), (0.5, 0.8, 0.2), (0.6, 0.9, 0.2))
@@ -90,27 +88,35 @@ def training_frames(model, corpus: Corpus) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.cat(xs), torch.cat(ys)
 
 
-def fit(x: torch.Tensor, y: torch.Tensor, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(weight [2, d], bias [2])`` of two logistic units (binary cross-entropy, Adam) on
-    standardised features, folded back to act on the raw features."""
-    g = torch.Generator().manual_seed(seed)
+def fit(x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(weight [2, d], bias [2])`` of two logistic units fitted to convergence: the mean binary
+    cross-entropy plus ``L2 / 2 · |w|²`` on standardised features (a strictly convex problem, so
+    one minimum whatever the start), full-batch L-BFGS from zero, folded back to act on the raw
+    features. Deterministic: no initialisation or batch order to draw (the thirteenth session's
+    minibatch Adam stopped short of the minimum, and its seed moved the gate's decision)."""
+    x, y = x.double(), y.double()
     mu, sd = x.mean(0), x.std(0) + 1e-5
     z = (x - mu) / sd
-    torch.manual_seed(seed)
-    unit = torch.nn.Linear(x.shape[1], 2)
-    opt = torch.optim.Adam(unit.parameters(), LR, weight_decay=WEIGHT_DECAY)
-    for _ in range(EPOCHS):
-        perm = torch.randperm(len(z), generator=g)
-        for b in range(0, len(perm), BATCH):
-            j = perm[b : b + BATCH]
-            loss = torch.nn.functional.binary_cross_entropy_with_logits(unit(z[j]), y[j])
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
+    w = torch.zeros(2, x.shape[1], dtype=torch.float64, requires_grad=True)
+    b = torch.zeros(2, dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.LBFGS([w, b], lr=1.0, max_iter=LBFGS_MAX_ITER, history_size=20,
+                            tolerance_grad=1e-9, tolerance_change=1e-12, line_search_fn="strong_wolfe")
+
+    def objective():
+        opt.zero_grad()
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(z @ w.t() + b, y) + 0.5 * L2 * (w * w).sum()
+        loss.backward()
+        return loss
+
+    opt.step(objective)
     with torch.no_grad():
-        weight = unit.weight / sd
-        bias = unit.bias - (unit.weight * (mu / sd)).sum(1)
-    return weight.detach(), bias.detach()
+        gradient = torch.cat([w.grad.flatten(), b.grad]).abs().max().item()
+        if gradient > 1e-6:
+            raise RuntimeError(f"the detectors' fit did not converge in {LBFGS_MAX_ITER} iterations "
+                               f"(largest gradient {gradient:.2e})")
+        weight = w / sd
+        bias = b - (w * (mu / sd)).sum(1)
+    return weight.float(), bias.float()
 
 
 @torch.no_grad()
@@ -153,7 +159,6 @@ def main(argv=None):
     p.add_argument("--checkpoint", type=Path, required=True, help="a two-stage stage-2 checkpoint")
     p.add_argument("--out", type=Path, required=True, help="where the candidates are written")
     p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--real", type=Path, help="labelled real recordings whose frames join the training frames")
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
@@ -174,7 +179,7 @@ def main(argv=None):
             xr, yr = real_frames(model, a.real, frontend, corpus.cfg.fps)
             real = {"set": str(a.real), "frames": len(xr)}
             x, y = torch.cat([x, xr]), torch.cat([y, yr])
-        weight, bias = fit(x, y, a.seed)
+        weight, bias = fit(x, y)
         with torch.no_grad():
             logits = x @ weight.t() + bias
         accuracy = ((logits > 0).float() == y).float().mean(0).tolist()

@@ -8,7 +8,7 @@ import torch
 from facetalk_train.arkit import JAW_OPEN, MOUTH_CLOSE
 from facetalk_train.detectors import DetectorsConfig, Ramp, apply
 from facetalk_train.export import build_config
-from facetalk_train.fit_detectors import fit, grid, main, phone_frames
+from facetalk_train.fit_detectors import L2, fit, grid, main, phone_frames
 from facetalk_train.models import build_model
 
 FLOORS = {"seal": {"from": 0.2, "to": 0.4}, "open": {"from": 0.5, "to": 0.7, "jaw_open": 0.3}}
@@ -45,6 +45,25 @@ def test_fit_learns_both_units_on_the_raw_features():
     weight, bias = fit(x, y)
     accuracy = (((x @ weight.t() + bias) > 0).float() == y).float().mean(0)
     assert (accuracy > 0.95).all(), accuracy
+
+
+def test_fit_finds_the_one_minimum_whatever_the_order_of_the_frames():
+    g = torch.Generator().manual_seed(1)
+    x = torch.randn(5000, 4, generator=g)
+    y = torch.stack([(x[:, 0] + 0.5 * torch.randn(5000, generator=g) > 0.0),
+                     (x[:, 1] > 1.0)], 1).float()
+    weight, bias = fit(x, y)
+    perm = torch.randperm(5000, generator=g)
+    weight2, bias2 = fit(x[perm], y[perm])
+    assert torch.allclose(weight, weight2, atol=1e-5) and torch.allclose(bias, bias2, atol=1e-5)
+    # at the minimum: the gradient of the penalised cross-entropy vanishes
+    w = weight.double().requires_grad_()
+    b = bias.double().requires_grad_()
+    sd = x.double().std(0) + 1e-5
+    loss = torch.nn.functional.binary_cross_entropy_with_logits(x.double() @ w.t() + b, y.double()) \
+        + 0.5 * L2 * ((w * sd) ** 2).sum()
+    loss.backward()
+    assert w.grad.abs().max() < 1e-5 and b.grad.abs().max() < 1e-5
 
 
 def test_phone_frames_follow_the_phones():
