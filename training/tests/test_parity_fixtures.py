@@ -69,7 +69,15 @@ def test_exported_fixture_models_reproduce_their_outputs():
 def test_the_default_model_case_is_reproduced(tmp_path):
     committed = OUT / "default_model"
     fresh = write_default_case(ROOT / "assets" / "model", ROOT / "assets" / "samples" / "hello.wav", tmp_path)
-    assert_close_json(json.loads((fresh / "io.json").read_text()), json.loads((committed / "io.json").read_text()))
+    fresh_meta, meta = json.loads((fresh / "io.json").read_text()), json.loads((committed / "io.json").read_text())
+    # The smallest gap between a frame's nearest and second-nearest code (squared distances of
+    # 32-wide features) moves with the features' cross-CPU rounding far more than the features
+    # do: 6.73e-3 on the AVX-512 machine that wrote the fixture, 6.35e-3 on an AVX2 one
+    # (2026-12-25), with the same codes. What it guards is that the codes are well separated
+    # (then `code_indices`, compared exactly, cannot flip), so it is held to that.
+    margins = fresh_meta.pop("min_code_margin"), meta.pop("min_code_margin")
+    assert min(margins) > 1e-3 and abs(margins[0] - margins[1]) < 1e-3, margins
+    assert_close_json(fresh_meta, meta)
     a, b = load_file(committed / "io.safetensors"), load_file(fresh / "io.safetensors")
     assert a.keys() == b.keys()
     # The Whisper encoder's hidden states (values up to ~10) come out of PyTorch's CPU kernels up
