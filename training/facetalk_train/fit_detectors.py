@@ -109,6 +109,7 @@ def fit(x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return loss
 
     opt.step(objective)
+    objective()  # the gradient at the returned point (the line search's last trial may be another)
     with torch.no_grad():
         gradient = torch.cat([w.grad.flatten(), b.grad]).abs().max().item()
         if gradient > 1e-6:
